@@ -1,0 +1,6 @@
+# Target positions of the 3 VSM spindle drives, consumed by the driver.
+# The driver rate-limits toward these targets and rejects (never clips) invalid commands.
+
+std_msgs/Header header             # stamp = when the command was issued (command watchdog)
+float64[3] actuator_lengths        # target actuator coordinate q_a per leg [m] (thesis legs 1..3; leg 3 = front, on x)
+float64 velocity_limit             # max actuator speed toward the targets [m/s]; 0 or NaN = the driver's configured limit

@@ -1,0 +1,27 @@
+# What the controller acts on and the inverse quasi-static solution it commands.
+
+uint8 STATUS_OK = 0
+uint8 STATUS_IDLE = 1                # no valid setpoint yet
+uint8 STATUS_INVALID_SETPOINT = 2    # NaN, outside the work range, malformed
+uint8 STATUS_UNREACHABLE = 3         # stiffness target outside the reachable range at this pose (see reachable_*)
+uint8 STATUS_LIMIT = 4               # the solution would violate a limit (stroke, force, pressure, spring stroke)
+uint8 STATUS_SOLVER_FAILED = 5
+uint8 STATUS_NO_RIG_STATE = 6        # hold-pose mode without fresh RigState
+uint8 STATUS_RIG_FAULT = 7           # the driver reports a fault; commands are not sent
+
+std_msgs/Header header
+StiffnessSetpoint setpoint           # the setpoint in force (the last valid one when status != OK)
+uint8 status                         # STATUS_*
+string status_text                   # human-readable reason
+float64[2] external_torque           # load the solution balances [f_pitch, f_roll] [Nm] (feed-forward or estimated)
+float64[3] actuator_lengths          # q_a [m]
+float64[3] spring_deflections        # q_f [m]
+float64[3] leg_forces                # tau [N] (sign of eq. 3.17)
+float64[4] stiffness_matrix          # K = -df/dx, row-major [k_pp, k_pr, k_rp, k_rr] [Nm/rad]
+float64[2] stiffness_eigenvalues     # ascending [Nm/rad]
+float64[2] reachable_pitch_stiffness # [min, max] k_pitch reachable at this pose and load [Nm/rad]
+float64[2] reachable_roll_stiffness  # [min, max] k_roll reachable at this pose and load [Nm/rad]
+float64[2] measured_pose             # [pitch, roll] from the last RigState [rad] (NaN if none)
+float64 solve_time                   # [s]
+uint32 iterations
+float64 residual                     # max equilibrium/kinematic residual of the solution [Nm or m]

@@ -1,0 +1,56 @@
+"""Echo node for the interface round-trip test (runs in its own process).
+
+For every vsm_interfaces message type T it subscribes /roundtrip/T and republishes the received
+message unchanged on /roundtrip_echo/T; it serves /roundtrip/solve_inverse, answering with a
+solution built from the request so the caller can check both directions.
+"""
+import sys
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+
+from support.message_fill import message_types
+from vsm_interfaces.srv import SolveInverse
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+class EchoNode(Node):
+    def __init__(self):
+        super().__init__("interface_echo")
+        self._keep = []
+        for cls in message_types("vsm_interfaces.msg"):
+            pub = self.create_publisher(cls, f"/roundtrip_echo/{cls.__name__}", QOS)
+            self._keep.append(self.create_subscription(
+                cls, f"/roundtrip/{cls.__name__}", lambda msg, pub=pub: pub.publish(msg), QOS))
+        self.create_service(SolveInverse, "/roundtrip/solve_inverse", self._solve)
+        print("echo node ready", flush=True)
+
+    def _solve(self, request, response):
+        response.success = True
+        sol = response.solution
+        sol.setpoint.pitch = request.pitch
+        sol.setpoint.roll = request.roll
+        sol.setpoint.pitch_stiffness = request.pitch_stiffness
+        sol.setpoint.roll_stiffness = request.roll_stiffness
+        sol.setpoint.objective = request.objective
+        sol.external_torque = list(request.external_torque)
+        sol.status_text = "echo"
+        return response
+
+
+def main():
+    rclpy.init(args=sys.argv)
+    node = EchoNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
