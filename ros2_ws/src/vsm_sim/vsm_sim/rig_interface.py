@@ -31,7 +31,9 @@ class RigModel(Protocol):
         mode 'force' -> leg forces [N] (positive = the leg pushes)."""
 
     def set_external_torque(self, torque: np.ndarray) -> None:
-        """Extra external torque on the end-effector [f_beta, f_gamma] in Nm (frame {b})."""
+        """Extra torque t = [t_beta, t_gamma] [Nm] (frame {b}) applied ON the end-effector by the
+        environment: +t turns the pose by +K^-1 t. In the model's (thesis eq. 3.12) sense the legs
+        then carry the load f = -t (quasistatic.solve_forward(external_torque=f))."""
 
     def set_drives_enabled(self, enabled: np.ndarray) -> None:
         """Per drive (3 VSM + 2 load unit) whether its power stage holds/follows its target;
