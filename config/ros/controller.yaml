@@ -1,0 +1,12 @@
+# ROS parameters of the controller node (ros2 run vsm_control controller --ros-args --params-file ...).
+# Units SI. Rig geometry, springs and limits come from config/rig.yaml (parameter rig_config).
+vsm_controller:
+  ros__parameters:
+    rig_config: ""              # empty: the installed config/rig.yaml
+    objective: auto             # auto | pitch_stiffness | roll_stiffness | weighted_fit | min_energy | min_force
+    no_target_objective: min_energy
+    command_rate: 100.0         # [Hz] control steps (solve + ActuatorCommand)
+    max_pose_rate: 0.5          # [rad/s] setpoint ramp
+    max_actuator_speed: 0.02    # [m/s] command ramp per leg (the driver enforces its own limit as well)
+    rig_state_timeout: 0.5      # [s]
+    load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step

@@ -1,0 +1,245 @@
+"""ROS 2 node `vsm_controller`: stiffness/position setpoints in, actuator commands out.
+
+Topics (relative names, so a namespace or remapping moves them):
+  sub  vsm/stiffness_setpoint  vsm_interfaces/StiffnessSetpoint
+  sub  vsm/rig_state           vsm_interfaces/RigState            (from the driver)
+  pub  vsm/actuator_command    vsm_interfaces/ActuatorCommand     (to the driver)
+  pub  vsm/controller_state    vsm_interfaces/ControllerState
+  srv  vsm/solve_inverse       vsm_interfaces/SolveInverse        (solves, commands nothing)
+Parameters `pitch`, `roll`, `pitch_stiffness`, `roll_stiffness`, `mode`, `objective` set a setpoint
+at run time (`ros2 param set /vsm_controller pitch 0.1`); an invalid value is refused with the reason.
+All the mechanics are in vsm_control.controller.logic and vsm_control.model.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+
+from vsm_control.controller.logic import (
+    CONFIG_OBJECTIVES, MODE_COMPLIANT, MODE_HOLD_POSE, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
+    ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
+)
+from vsm_control.model.params import load_params
+from vsm_interfaces.msg import ActuatorCommand, ControllerState, RigState, StiffnessSetpoint
+from vsm_interfaces.srv import SolveInverse
+
+COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+MODES = {"compliant": MODE_COMPLIANT, "hold_pose": MODE_HOLD_POSE}
+
+
+def _float_param(description: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("vsm_controller", **kwargs)
+        self.declare_parameter("rig_config", "", ParameterDescriptor(
+            description="rig parameter YAML (empty: the installed config/rig.yaml)", read_only=True))
+        self.declare_parameter("objective", "auto", ParameterDescriptor(
+            description=f"default preload objective, one of {list(CONFIG_OBJECTIVES)}; auto: the setpoint's "
+                        "stiffness targets decide (both: weighted_fit, one: that axis, none: no_target_objective)"))
+        self.declare_parameter("no_target_objective", "min_energy", ParameterDescriptor(
+            description="objective of 'auto' for setpoints without stiffness targets: min_energy | min_force",
+            read_only=True))
+        self.declare_parameter("command_rate", 100.0, _float_param("control step rate [Hz]", 1.0, 500.0, True))
+        self.declare_parameter("max_pose_rate", 0.5, _float_param("setpoint ramp [rad/s]", 0.001, 10.0))
+        self.declare_parameter("max_actuator_speed", 0.02, _float_param("command ramp per leg [m/s]", 1e-4, 0.5))
+        self.declare_parameter("rig_state_timeout", 0.5, _float_param("RigState older than this is stale [s]", 0.01, 10.0))
+        self.declare_parameter("load_filter_gain", 0.2, _float_param("hold-pose load estimate filter per step [-]", 0.001, 1.0))
+        self.declare_parameter("stiffness_weights", [0.0, 0.0], ParameterDescriptor(
+            description="weighted_fit weights [w_pitch, w_roll] [(rad/Nm)^2]; [0, 0]: 1/target^2 (relative errors)",
+            read_only=True))
+        # Run-time setpoint parameters (NaN stiffness = no preference).
+        self.declare_parameter("pitch", math.nan, ParameterDescriptor(description="setpoint pitch [rad] (NaN: none)"))
+        self.declare_parameter("roll", math.nan, ParameterDescriptor(description="setpoint roll [rad] (NaN: none)"))
+        self.declare_parameter("pitch_stiffness", math.nan, ParameterDescriptor(description="target k_pitch [Nm/rad]"))
+        self.declare_parameter("roll_stiffness", math.nan, ParameterDescriptor(description="target k_roll [Nm/rad]"))
+        self.declare_parameter("mode", "compliant", ParameterDescriptor(description="compliant | hold_pose"))
+
+        config_path = self.get_parameter("rig_config").value or None
+        self.params = load_params(config_path)
+        weights = tuple(float(w) for w in self.get_parameter("stiffness_weights").value)
+        self.logic = StiffnessController(self.params, ControllerConfig(
+            objective=self.get_parameter("objective").value,
+            no_target_objective=self.get_parameter("no_target_objective").value,
+            max_pose_rate=self.get_parameter("max_pose_rate").value,
+            max_actuator_speed=self.get_parameter("max_actuator_speed").value,
+            rig_state_timeout=self.get_parameter("rig_state_timeout").value,
+            load_filter_gain=self.get_parameter("load_filter_gain").value,
+            stiffness_weights=weights if any(weights) else None))
+        self._rejected: tuple[int, str, Setpoint] | None = None
+
+        self.command_pub = self.create_publisher(ActuatorCommand, "vsm/actuator_command", COMMAND_QOS)
+        self.state_pub = self.create_publisher(ControllerState, "vsm/controller_state", STATE_QOS)
+        self.create_subscription(StiffnessSetpoint, "vsm/stiffness_setpoint", self._on_setpoint, STATE_QOS)
+        self.create_subscription(RigState, "vsm/rig_state", self._on_rig_state, STATE_QOS)
+        self.create_service(SolveInverse, "vsm/solve_inverse", self._on_solve)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self._apply_parameter_setpoint({})
+        period = 1.0 / self.get_parameter("command_rate").value
+        self.create_timer(period, self._on_timer)
+        self.get_logger().info(
+            f"controller ready: objective {self.logic.config.objective}, {1 / period:.0f} Hz, "
+            f"rig config {self.params.source}")
+
+    # -- inputs --------------------------------------------------------------------------------
+    def _on_setpoint(self, msg: StiffnessSetpoint) -> None:
+        objective = OBJECTIVES.get(int(msg.objective), "") if msg.objective else ""
+        if msg.objective and not objective:
+            self._reject(2, f"unknown objective code {msg.objective}", None)
+            return
+        sp = Setpoint(msg.pitch, msg.roll, msg.pitch_stiffness, msg.roll_stiffness,
+                      (float(msg.feedforward_torque[0]), float(msg.feedforward_torque[1])), int(msg.mode), objective)
+        self._submit(sp)
+
+    def _submit(self, sp: Setpoint) -> tuple[int, str]:
+        status, reason = self.logic.set_setpoint(sp)
+        if status != STATUS_OK:
+            self._reject(status, reason, sp)
+        else:
+            self._rejected = None
+        return status, reason
+
+    def _reject(self, status: int, reason: str, sp: Setpoint | None) -> None:
+        self.get_logger().warning(f"setpoint rejected ({status}): {reason}; the last valid setpoint stays in force")
+        self._rejected = (status, reason, sp)
+        self._publish_state(status, f"setpoint rejected: {reason}", sp, None, np.full(2, math.nan), 0.0)
+
+    def _on_rig_state(self, msg: RigState) -> None:
+        self.logic.update_rig(RigMeasurement(
+            stamp=time.monotonic(), pose=np.array([msg.pitch, msg.roll]),
+            leg_forces=np.array(msg.leg_forces, dtype=float),
+            actuator_positions=np.array(msg.actuator_positions, dtype=float),
+            enabled=bool(msg.enabled), faulted=msg.bus_state == RigState.BUS_FAULT,
+            fault_reason=msg.fault_reason))
+
+    def _on_parameters(self, changed) -> SetParametersResult:
+        values = {p.name: p.value for p in changed}
+        if "objective" in values and values["objective"] not in CONFIG_OBJECTIVES:
+            return SetParametersResult(successful=False,
+                                       reason=f"objective must be one of {list(CONFIG_OBJECTIVES)}")
+        if "mode" in values and values["mode"] not in MODES:
+            return SetParametersResult(successful=False, reason=f"mode must be one of {sorted(MODES)}")
+        for name in ("max_pose_rate", "max_actuator_speed", "rig_state_timeout", "load_filter_gain"):
+            if name in values:
+                self.logic.with_config(**{name: float(values[name])})
+        if "objective" in values:
+            self.logic.with_config(objective=values["objective"])
+        setpoint_keys = {"pitch", "roll", "pitch_stiffness", "roll_stiffness", "mode"}
+        if setpoint_keys & values.keys():
+            status, reason = self._apply_parameter_setpoint(values)
+            if status != STATUS_OK:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameter_setpoint(self, overrides: dict) -> tuple[int, str]:
+        def value(name):
+            return overrides[name] if name in overrides else self.get_parameter(name).value
+        pitch, roll = float(value("pitch")), float(value("roll"))
+        if math.isnan(pitch) and math.isnan(roll):
+            return STATUS_OK, "no parameter setpoint"
+        current = self.logic.setpoint
+        sp = Setpoint(pitch if math.isfinite(pitch) else (current.pitch if current else 0.0),
+                      roll if math.isfinite(roll) else (current.roll if current else 0.0),
+                      float(value("pitch_stiffness")), float(value("roll_stiffness")),
+                      current.feedforward_torque if current else (0.0, 0.0), MODES[value("mode")], "")
+        return self._submit(sp)
+
+    def _on_solve(self, request: SolveInverse.Request, response: SolveInverse.Response):
+        objective = OBJECTIVES.get(int(request.objective), "")
+        sp = Setpoint(request.pitch, request.roll, request.pitch_stiffness, request.roll_stiffness,
+                      (float(request.external_torque[0]), float(request.external_torque[1])),
+                      MODE_COMPLIANT, objective)
+        t0 = time.perf_counter()
+        status, reason, solution = self.logic.validate(sp)
+        response.success = status == STATUS_OK
+        response.solution = self._state_message(status, reason, sp, solution,
+                                                np.asarray(sp.feedforward_torque), time.perf_counter() - t0)
+        return response
+
+    # -- the control step ------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        result = self.logic.step(time.monotonic())
+        if result.command is not None:
+            # Also when a mid-ramp solve failed: the last valid command stays in force.
+            cmd = ActuatorCommand()
+            cmd.header.stamp = self.get_clock().now().to_msg()
+            cmd.actuator_lengths = [float(v) for v in result.command]
+            cmd.velocity_limit = float(self.logic.config.max_actuator_speed)
+            self.command_pub.publish(cmd)
+        status, text = result.status, result.status_text
+        if self._rejected is not None and status == STATUS_OK:
+            status, text = self._rejected[0], f"setpoint rejected: {self._rejected[1]} (last valid setpoint in force)"
+        self._publish_state(status, text, result.setpoint, result.solution, result.external_torque, result.solve_time)
+
+    def _state_message(self, status, text, sp, solution, external_torque, solve_time) -> ControllerState:
+        msg = ControllerState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = int(status)
+        msg.status_text = text
+        if sp is not None:
+            msg.setpoint.pitch, msg.setpoint.roll = float(sp.pitch), float(sp.roll)
+            msg.setpoint.pitch_stiffness, msg.setpoint.roll_stiffness = float(sp.pitch_stiffness), float(sp.roll_stiffness)
+            msg.setpoint.feedforward_torque = [float(v) for v in sp.feedforward_torque]
+            msg.setpoint.mode = int(sp.mode)
+            msg.setpoint.objective = OBJECTIVE_CODES.get(sp.objective, 0)
+        msg.external_torque = [float(v) for v in external_torque]
+        nan3, nan2 = [math.nan] * 3, [math.nan] * 2
+        msg.actuator_lengths, msg.spring_deflections, msg.leg_forces = nan3, nan3, nan3
+        msg.stiffness_matrix, msg.stiffness_eigenvalues = [math.nan] * 4, nan2
+        msg.reachable_pitch_stiffness, msg.reachable_roll_stiffness = nan2, nan2
+        if solution is not None:
+            _fill_solution(msg, solution)
+        rig = self.logic.rig
+        msg.measured_pose = [float(rig.pose[0]), float(rig.pose[1])] if rig is not None else nan2
+        msg.solve_time = float(solve_time)
+        return msg
+
+    def _publish_state(self, status, text, sp, solution, external_torque, solve_time) -> None:
+        self.state_pub.publish(self._state_message(status, text, sp, solution, external_torque, solve_time))
+
+
+def _fill_solution(msg: ControllerState, solution) -> None:
+    """Copy a quasistatic.InverseResult into `msg` (NaN where the solve produced nothing)."""
+    def floats(values, n):
+        arr = np.asarray(values, dtype=float).ravel() if values is not None else np.full(n, math.nan)
+        return [float(v) for v in arr] if arr.size == n else [math.nan] * n
+    msg.actuator_lengths = floats(solution.actuator_lengths, 3)
+    msg.spring_deflections = floats(solution.spring_deflections, 3)
+    msg.leg_forces = floats(solution.leg_forces, 3)
+    msg.stiffness_matrix = floats(solution.stiffness_matrix, 4)
+    msg.stiffness_eigenvalues = floats(solution.stiffness_eigenvalues, 2)
+    reachable = solution.reachable_range or {}
+    msg.reachable_pitch_stiffness = floats(reachable.get("pitch_stiffness"), 2)
+    msg.reachable_roll_stiffness = floats(reachable.get("roll_stiffness"), 2)
+    msg.iterations = int(solution.iterations or 0)
+    msg.residual = float((solution.residuals or {}).get("equilibrium", math.nan))
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,250 @@
+"""The main job: the gait stance phase on the simulated rig, end to end (README command 1).
+
+Starts the driver (with the simulated rig on its in-process virtual CAN bus) and the controller as
+separate ROS processes, configures and activates the driver through its lifecycle, then replays the
+stance phase of config/gait_stance.yaml once per phase (predefined stiffness, then energy-optimal):
+the control unit applies the gait torque profile, scaled to what the rig's limits admit
+(vsm_control.model.gait.rig_torque_scale, with margin; the driver's limits stay as configured), and
+the controller tracks the ankle angle, the setpoint carrying the same torque as feed-forward.
+Telemetry goes to an MCAP bag and a CSV; the report has PNG plots and a printed summary table.
+
+Why the rig runs inside the driver's process: the in-process virtual bus gives complete feedback
+in every 2 ms cycle (the driver benchmark), while the websocket bridge between processes completes
+only ~99 % of cycles at 500 Hz; the integration tests use the separate rig process where a test
+needs to pull the cable.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from vsm_control.demo import report
+from vsm_control.demo.recorder import McapRecorder
+from vsm_control.demo.system import LifecycleClient, controller_process, driver_process, wait_until
+from vsm_control.model import gait, stiffness
+from vsm_control.model.params import load_params
+from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+PHASE_OBJECTIVES = {"predefined_stiffness": StiffnessSetpoint.OBJECTIVE_WEIGHTED_FIT,
+                    "energy_optimal": StiffnessSetpoint.OBJECTIVE_MIN_ENERGY}
+
+
+class Progress:
+    """A one-line progress bar on stderr (tqdm when available)."""
+
+    def __init__(self, total: float, label: str):
+        try:
+            from tqdm import tqdm
+            self._bar = tqdm(total=round(total, 2), desc=label, unit="s", file=sys.stderr,
+                             bar_format="{desc:28s} {percentage:3.0f}%|{bar:30}| {n:.1f}/{total:.1f} s")
+        except ImportError:
+            self._bar = None
+        self._done = 0.0
+
+    def update(self, done: float) -> None:
+        if self._bar is not None:
+            self._bar.update(round(done - self._done, 2))
+        self._done = done
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+class DemoNode(Node):
+    def __init__(self):
+        super().__init__("vsm_gait_demo")
+        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
+        self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
+        self.rig_state: RigState | None = None
+        self.controller_state: ControllerState | None = None
+        self.command: ActuatorCommand | None = None
+        self.create_subscription(RigState, "vsm/rig_state", lambda m: setattr(self, "rig_state", m), QOS)
+        self.create_subscription(ControllerState, "vsm/controller_state",
+                                 lambda m: setattr(self, "controller_state", m), QOS)
+        self.create_subscription(ActuatorCommand, "vsm/actuator_command", lambda m: setattr(self, "command", m), QOS)
+
+    def spin(self, timeout: float = 0.005) -> None:
+        rclpy.spin_once(self, timeout_sec=timeout)
+
+    def publish(self, pitch: float, torque: float, phase: str, stiffness_targets) -> None:
+        sp = StiffnessSetpoint()
+        sp.header.stamp = self.get_clock().now().to_msg()
+        sp.pitch, sp.roll = float(pitch), 0.0
+        sp.pitch_stiffness, sp.roll_stiffness = stiffness_targets
+        sp.feedforward_torque = [float(torque), 0.0]
+        sp.mode = StiffnessSetpoint.MODE_COMPLIANT
+        sp.objective = PHASE_OBJECTIVES[phase]
+        self.setpoint_pub.publish(sp)
+        load = LoadCommand()
+        load.header.stamp = sp.header.stamp
+        load.mode = LoadCommand.MODE_TORQUE
+        load.torque = [float(torque), 0.0]
+        self.load_pub.publish(load)
+
+    def release_load(self) -> None:
+        load = LoadCommand()
+        load.header.stamp = self.get_clock().now().to_msg()
+        load.mode = LoadCommand.MODE_OFF
+        self.load_pub.publish(load)
+
+
+def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: float, torque: float, targets) -> dict:
+    rs, cs, cmd = node.rig_state, node.controller_state, node.command
+    row = {"time": t, "phase": phase, "stance_percent": pct, "setpoint_pitch": pitch, "setpoint_roll": 0.0,
+           "load_torque_pitch": torque, "load_torque_roll": 0.0,
+           "target_pitch_stiffness": targets[0], "target_roll_stiffness": targets[1]}
+    if rs is not None:
+        row.update(measured_pitch=rs.pitch, measured_roll=rs.roll, rig_enabled=int(rs.enabled))
+        for i in range(3):
+            row[f"measured_q_a_{i + 1}"] = rs.actuator_positions[i]
+            row[f"measured_leg_force_{i + 1}"] = rs.leg_forces[i]
+            row[f"measured_q_f_{i + 1}"] = rs.spring_deflections[i]
+        try:
+            k = stiffness.stiffness_from_leg_forces(params, (rs.pitch, rs.roll), rs.leg_forces).matrix
+            row["measured_k_pitch"], row["measured_k_roll"] = k[0, 0], k[1, 1]
+        except ValueError:
+            pass
+    if cs is not None:
+        row["controller_status"] = cs.status
+        for i in range(3):
+            row[f"solution_leg_force_{i + 1}"] = cs.leg_forces[i]
+            row[f"solution_q_f_{i + 1}"] = cs.spring_deflections[i]
+        row["solution_k_pitch"], row["solution_k_offdiag"], row["solution_k_roll"] = (
+            cs.stiffness_matrix[0], cs.stiffness_matrix[1], cs.stiffness_matrix[3])
+    if cmd is not None:
+        for i in range(3):
+            row[f"commanded_q_a_{i + 1}"] = cmd.actuator_lengths[i]
+    return row
+
+
+def run(args) -> int:
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    params = load_params()
+    profile = gait.load_stance_profile()
+    scale = gait.rig_torque_scale(params, profile, margin=args.margin)
+    pct_grid, pitch_grid, torque_grid = profile.sample(201)
+    torque_grid = torque_grid * profile.body_mass * scale
+    modes = profile.study["modes"]
+    print(f"[demo] gait load scale {scale:.4f} (peak {np.max(np.abs(torque_grid)):.2f} Nm of "
+          f"{np.max(np.abs(profile.sample(201)[2])) * profile.body_mass:.1f} Nm for {profile.body_mass:.0f} kg)",
+          file=sys.stderr)
+
+    processes = [driver_process(out / "logs"), controller_process(out / "logs")]
+    rclpy.init()
+    node = DemoNode()
+    recorder = None
+    rows_by_phase: dict[str, list] = {}
+    try:
+        for proc in processes:
+            proc.start()
+        lifecycle = LifecycleClient(node)
+        print("[demo] waiting for the driver ...", file=sys.stderr)
+        lifecycle.wait_ready(args.startup_timeout)
+        recorder = McapRecorder(node, out / "gait_demo.mcap", {
+            "/vsm/rig_state": RigState, "/vsm/controller_state": ControllerState,
+            "/vsm/actuator_command": ActuatorCommand, "/vsm/stiffness_setpoint": StiffnessSetpoint,
+            "/vsm/load_command": LoadCommand, "/joint_states": JointState, "/diagnostics": DiagnosticArray})
+        if not lifecycle.transition("configure"):
+            raise RuntimeError("driver configure failed (see logs/driver.log)")
+        if not lifecycle.transition("activate"):
+            raise RuntimeError("driver activate failed (see logs/driver.log)")
+        wait_until(lambda: node.rig_state is not None and node.rig_state.enabled, args.startup_timeout, node.spin,
+                   "the rig enabled")
+        print("[demo] rig enabled; running the stance phase", file=sys.stderr)
+        t_start = time.monotonic()
+        for phase in args.phases:
+            cfg = modes[phase]
+            targets = (float(cfg.get("pitch_stiffness", math.nan)), float(cfg.get("roll_stiffness", math.nan)))
+            rows: list[dict] = []
+            # Settle at the stance's first pose and load before the clock of the phase starts.
+            bar = Progress(args.settle + args.stance_duration, phase)
+            t0 = time.monotonic()
+            period = 1.0 / args.rate
+            next_tick = t0
+            while True:
+                now = time.monotonic()
+                elapsed = now - t0
+                if elapsed >= args.settle + args.stance_duration:
+                    break
+                stance_t = max(0.0, elapsed - args.settle)
+                pct = 100.0 * stance_t / args.stance_duration
+                pitch = float(np.interp(pct, pct_grid, pitch_grid))
+                torque = float(np.interp(pct, pct_grid, torque_grid))
+                node.publish(pitch, torque, phase, targets)
+                if elapsed >= args.settle:
+                    rows.append(sample_row(params, node, now - t_start, phase, pct, pitch, torque, targets))
+                if node.rig_state is not None and node.rig_state.bus_state == RigState.BUS_FAULT:
+                    raise RuntimeError(f"rig fault during the demo: {node.rig_state.fault_reason}")
+                bar.update(elapsed)
+                next_tick += period
+                while time.monotonic() < next_tick:
+                    node.spin(max(0.0, next_tick - time.monotonic()))
+            bar.close()
+            rows_by_phase[phase] = rows
+        node.release_load()
+        lifecycle.transition("deactivate")
+    finally:
+        if recorder is not None:
+            recorder.close()
+        for proc in reversed(processes):
+            proc.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+    all_rows = [r for rows in rows_by_phase.values() for r in rows]
+    report.write_csv(out / "gait_demo.csv", all_rows)
+    summaries = {phase: report.phase_summary(rows) for phase, rows in rows_by_phase.items()}
+    plots = report.plot_report(out, rows_by_phase, scale)
+    table = report.summary_table(summaries, scale, profile.body_mass)
+    (out / "summary.json").write_text(json.dumps({"torque_scale": scale, "phases": summaries,
+                                                 "recorded_messages": recorder.counts if recorder else {}},
+                                                indent=2))
+    (out / "summary.txt").write_text(table + "\n")
+    print(table)
+    print(f"\nwritten: {out / 'gait_demo.mcap'}, {out / 'gait_demo.csv'}, {', '.join(str(p) for p in plots)}, "
+          f"{out / 'summary.json'}")
+    return 0
+
+
+def _interrupt(*_):
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="gait_demo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="out/gait_demo", help="output directory (default: out/gait_demo)")
+    parser.add_argument("--stance-duration", type=float, default=20.0, help="rig time per stance replay [s]")
+    parser.add_argument("--settle", type=float, default=3.0, help="settling time at the first stance point [s]")
+    parser.add_argument("--rate", type=float, default=50.0, help="setpoint and sampling rate [Hz]")
+    parser.add_argument("--margin", type=float, default=0.8, help="fraction of the rig-admissible gait load")
+    parser.add_argument("--phases", nargs="+", default=["predefined_stiffness", "energy_optimal"],
+                        choices=sorted(PHASE_OBJECTIVES))
+    parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
+    args, _ros_args = parser.parse_known_args(argv if argv is not None else sys.argv[1:])
+    # Ctrl-C and SIGTERM unwind through the finally clause, which stops every child process.
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return run(args)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print("\n[demo] interrupted: every process stopped", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

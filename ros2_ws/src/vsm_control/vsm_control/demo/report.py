@@ -1,0 +1,143 @@
+"""The gait demo's report: CSV of the sampled telemetry, PNG plots like thesis Fig. 4.14-4.16 and
+a summary table of tracking and stiffness errors. Plain numpy/matplotlib, no ROS."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+# One row per demo sample; SI units (rad, N, m, Nm, Nm/rad, s).
+COLUMNS = [
+    "time", "phase", "stance_percent",
+    "setpoint_pitch", "setpoint_roll", "load_torque_pitch", "load_torque_roll",
+    "target_pitch_stiffness", "target_roll_stiffness",
+    "measured_pitch", "measured_roll",
+    "commanded_q_a_1", "commanded_q_a_2", "commanded_q_a_3",
+    "measured_q_a_1", "measured_q_a_2", "measured_q_a_3",
+    "solution_leg_force_1", "solution_leg_force_2", "solution_leg_force_3",
+    "measured_leg_force_1", "measured_leg_force_2", "measured_leg_force_3",
+    "solution_q_f_1", "solution_q_f_2", "solution_q_f_3",
+    "measured_q_f_1", "measured_q_f_2", "measured_q_f_3",
+    "solution_k_pitch", "solution_k_roll", "solution_k_offdiag",
+    "measured_k_pitch", "measured_k_roll",
+    "controller_status", "rig_enabled",
+]
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as out:
+        writer = csv.DictWriter(out, fieldnames=COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, math.nan) for k in COLUMNS})
+
+
+def _column(rows, key):
+    return np.array([float(r.get(key, math.nan)) for r in rows], dtype=float)
+
+
+def _rms(x):
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else math.nan
+
+
+def _max_abs(x):
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def phase_summary(rows: list[dict]) -> dict:
+    """Tracking and stiffness errors of one phase's rows."""
+    err_pitch = _column(rows, "measured_pitch") - _column(rows, "setpoint_pitch")
+    err_roll = _column(rows, "measured_roll") - _column(rows, "setpoint_roll")
+    out = {
+        "samples": len(rows),
+        "pitch_rms_error_rad": _rms(err_pitch), "pitch_max_error_rad": _max_abs(err_pitch),
+        "roll_rms_error_rad": _rms(err_roll), "roll_max_error_rad": _max_abs(err_roll),
+        "max_measured_leg_force_N": _max_abs(np.concatenate([_column(rows, f"measured_leg_force_{i}") for i in (1, 2, 3)])),
+        "leg_force_rms_error_N": _rms(np.concatenate([
+            _column(rows, f"measured_leg_force_{i}") - _column(rows, f"solution_leg_force_{i}") for i in (1, 2, 3)])),
+    }
+    for axis in ("pitch", "roll"):
+        target = _column(rows, f"target_{axis}_stiffness")
+        solution = _column(rows, f"solution_k_{axis}")
+        measured = _column(rows, f"measured_k_{axis}")
+        out[f"k_{axis}_solution_range"] = [float(np.nanmin(solution)), float(np.nanmax(solution))] \
+            if np.isfinite(solution).any() else [math.nan, math.nan]
+        if np.isfinite(target).any():
+            out[f"k_{axis}_solution_rel_error_max"] = _max_abs((solution - target) / target)
+            out[f"k_{axis}_measured_rel_error_rms"] = _rms((measured - target) / target)
+        out[f"k_{axis}_measured_vs_solution_rel_error_rms"] = _rms((measured - solution) / solution)
+    return out
+
+
+def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str:
+    lines = [f"gait load scale: {torque_scale:.4f} of a {body_mass:.0f} kg robot's stance torque "
+             f"(peak {1.8 * body_mass * torque_scale:.2f} Nm of {1.8 * body_mass:.0f} Nm), from the rig's limits with margin",
+             "",
+             f"{'phase':24s} {'pitch rms':>10s} {'pitch max':>10s} {'roll rms':>10s} {'roll max':>10s} "
+             f"{'|tau| max':>10s} {'k_p err':>9s} {'k_r err':>9s}",
+             f"{'':24s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[N]':>10s} "
+             f"{'[%]':>9s} {'[%]':>9s}"]
+    for phase, s in summaries.items():
+        kp = s.get("k_pitch_measured_rel_error_rms", s["k_pitch_measured_vs_solution_rel_error_rms"])
+        kr = s.get("k_roll_measured_rel_error_rms", s["k_roll_measured_vs_solution_rel_error_rms"])
+        lines.append(f"{phase:24s} {1e3 * s['pitch_rms_error_rad']:10.3f} {1e3 * s['pitch_max_error_rad']:10.3f} "
+                     f"{1e3 * s['roll_rms_error_rad']:10.3f} {1e3 * s['roll_max_error_rad']:10.3f} "
+                     f"{s['max_measured_leg_force_N']:10.1f} {100 * kp:9.2f} {100 * kr:9.2f}")
+    lines.append("")
+    lines.append("k err: rms relative error of the stiffness computed from the measured leg forces and pose "
+                 "against the target (predefined) or against the commanded solution (energy-optimal)")
+    return "\n".join(lines)
+
+
+def plot_report(out_dir: Path, rows_by_phase: dict, torque_scale: float) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for phase, rows in rows_by_phase.items():
+        pct = _column(rows, "stance_percent")
+        fig, axes = plt.subplots(4, 1, figsize=(9, 12), sharex=True)
+        ax = axes[0]
+        ax.plot(pct, np.degrees(_column(rows, "setpoint_pitch")), "k--", label="setpoint pitch")
+        ax.plot(pct, np.degrees(_column(rows, "measured_pitch")), label="measured pitch")
+        ax.plot(pct, np.degrees(_column(rows, "setpoint_roll")), "k:", label="setpoint roll")
+        ax.plot(pct, np.degrees(_column(rows, "measured_roll")), label="measured roll")
+        ax.set_ylabel("angle [deg]")
+        ax2 = ax.twinx()
+        ax2.plot(pct, _column(rows, "load_torque_pitch"), "r-", alpha=0.4, label="load torque f_pitch")
+        ax2.set_ylabel("load torque [Nm]", color="r")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title(f"{phase}: stance on the simulated rig (gait load x {torque_scale:.3f})")
+        ax = axes[1]
+        for i in (1, 2, 3):
+            line, = ax.plot(pct, _column(rows, f"measured_leg_force_{i}"), label=f"measured leg {i}")
+            ax.plot(pct, _column(rows, f"solution_leg_force_{i}"), "--", color=line.get_color(), label=f"solution leg {i}")
+        ax.set_ylabel("leg force [N]")
+        ax.legend(fontsize=7, ncol=3)
+        ax = axes[2]
+        for i in (1, 2, 3):
+            line, = ax.plot(pct, 1e3 * _column(rows, f"measured_q_f_{i}"), label=f"measured spring {i}")
+            ax.plot(pct, 1e3 * _column(rows, f"solution_q_f_{i}"), "--", color=line.get_color(), label=f"solution spring {i}")
+        ax.set_ylabel("spring deflection q_f [mm]")
+        ax.legend(fontsize=7, ncol=3)
+        ax = axes[3]
+        for axis in ("pitch", "roll"):
+            line, = ax.plot(pct, _column(rows, f"measured_k_{axis}"), label=f"k_{axis} from measurements")
+            ax.plot(pct, _column(rows, f"solution_k_{axis}"), "--", color=line.get_color(), label=f"k_{axis} solution")
+            target = _column(rows, f"target_{axis}_stiffness")
+            if np.isfinite(target).any():
+                ax.plot(pct, target, ":", color=line.get_color(), label=f"k_{axis} target")
+        ax.set_ylabel("stiffness [Nm/rad]")
+        ax.set_xlabel("stance [%]")
+        ax.legend(fontsize=7, ncol=3)
+        fig.tight_layout()
+        path = out_dir / f"gait_{phase}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    return written

@@ -1,0 +1,140 @@
+"""Start and stop the rig's ROS processes (driver + simulated rig, controller) as `ros2 run` would,
+and drive the driver's lifecycle. Shared by the gait demo, the integration tests and the benchmarks.
+
+Executables are resolved from the ament index exactly like `ros2 run`:
+<prefix of package>/lib/<package>/<executable>.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import rclpy
+from ament_index_python.packages import get_package_prefix
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+
+from vsm_control.model.params import config_path
+
+DRIVER_NODE = "vsm_driver"
+CONTROLLER_NODE = "vsm_controller"
+
+
+def executable(package: str, name: str) -> str:
+    path = Path(get_package_prefix(package)) / "lib" / package / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"no executable {name!r} in package {package!r} ({path})")
+    return str(path)
+
+
+def ros_params_file(name: str) -> str:
+    """A per-node ROS parameter YAML from config/ros/."""
+    return str(config_path(f"ros/{name}"))
+
+
+@dataclass
+class ManagedProcess:
+    name: str
+    args: list[str]
+    log_path: Path
+    env: dict = field(default_factory=dict)
+    proc: subprocess.Popen | None = None
+
+    def start(self) -> "ManagedProcess":
+        env = dict(os.environ)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env["PYTHONUNBUFFERED"] = "1"
+        env.update(self.env)
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "w")
+        # Own process group: Ctrl-C in the terminal reaches us only; we stop children in order.
+        self.proc = subprocess.Popen(self.args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                     start_new_session=True)
+        return self
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 10.0) -> int | None:
+        """SIGINT (rclpy's clean shutdown), SIGKILL after `timeout` s. Returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        self._log.close()
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        """SIGKILL: the process dies like a pulled plug."""
+        self.stop(signal.SIGKILL, timeout=5)
+
+
+def driver_process(log_dir: Path, params_file: str = "driver_sim.yaml", extra: list[str] = ()) -> ManagedProcess:
+    return ManagedProcess("driver", [executable("vsm_control", "driver"), "--ros-args",
+                                     "--params-file", ros_params_file(params_file), *extra],
+                          log_dir / "driver.log")
+
+
+def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = ()) -> ManagedProcess:
+    return ManagedProcess("controller", [executable("vsm_control", "controller"), "--ros-args",
+                                         "--params-file", ros_params_file(params_file), *extra],
+                          log_dir / "controller.log")
+
+
+def wait_until(condition: Callable[[], bool], timeout: float, spin: Callable[[], None], what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        spin()
+    raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
+
+
+class LifecycleClient:
+    """Calls a lifecycle node's change_state / get_state services."""
+
+    TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE, "activate": Transition.TRANSITION_ACTIVATE,
+                   "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP,
+                   "shutdown": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
+
+    def __init__(self, node, target: str = DRIVER_NODE):
+        self.node = node
+        self.change = node.create_client(ChangeState, f"/{target}/change_state")
+        self.get = node.create_client(GetState, f"/{target}/get_state")
+
+    def _spin(self):
+        rclpy.spin_once(self.node, timeout_sec=0.02)
+
+    def wait_ready(self, timeout: float) -> None:
+        wait_until(lambda: self.change.service_is_ready() and self.get.service_is_ready(), timeout, self._spin,
+                   "the driver's lifecycle services")
+
+    def _call(self, client, request, timeout: float):
+        future = client.call_async(request)
+        wait_until(future.done, timeout, self._spin, f"{client.srv_name}")
+        return future.result()
+
+    def state(self, timeout: float = 5.0) -> str:
+        return self._call(self.get, GetState.Request(), timeout).current_state.label
+
+    def transition(self, name: str, timeout: float = 15.0) -> bool:
+        request = ChangeState.Request()
+        request.transition.id = self.TRANSITIONS[name]
+        return bool(self._call(self.change, request, timeout).success)
+
+
+PRIMARY_STATES = {State.PRIMARY_STATE_UNCONFIGURED: "unconfigured", State.PRIMARY_STATE_INACTIVE: "inactive",
+                  State.PRIMARY_STATE_ACTIVE: "active", State.PRIMARY_STATE_FINALIZED: "finalized"}
