@@ -1,0 +1,244 @@
+"""Benchmark of the VSM model library (issue 3): K evaluation, forward solve, inverse solve with a
+stiffness target, a whole gait cycle; and the thesis's way (scipy least_squares over the unknowns
+with numeric Jacobians, Alg. 2 / Alg. 5) on the same cases, with the ratio.
+
+Run: python bench/runner.py model   (cwd = repo root, PYTHONPATH includes ros2_ws/src/vsm_control)
+Times in microseconds (us) or milliseconds (ms); medians and p99 over many calls (bench/common.py).
+"""
+from __future__ import annotations
+
+import itertools
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+_HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(_HERE))
+_PKG = _HERE.parent / "ros2_ws" / "src" / "vsm_control"
+if str(_PKG) not in sys.path:
+    sys.path.insert(0, str(_PKG))
+
+from common import time_calls  # noqa: E402
+
+from vsm_control.model import gait, quasistatic, stiffness  # noqa: E402
+from vsm_control.model.params import load_params  # noqa: E402
+
+N_CASES = 40
+REPEATS = 2000
+THESIS_REPEATS = 20
+
+
+def _reference_speed() -> dict:
+    """Speed of this host right now (shared machine: figures scale with it): one float pow and one
+    simple loop iteration of CPython [ns]."""
+    import timeit
+
+    pow_ns = min(timeit.repeat("a ** -1.4", setup="a = 0.013", number=200000, repeat=5)) / 200000 * 1e9
+    loop_ns = min(timeit.repeat("for i in range(1000): x = x * 1.0001 + 1.0", setup="x = 0.0", number=200,
+                                repeat=5)) / 200 / 1000 * 1e9
+    return {"pow_ns": pow_ns, "loop_ns": loop_ns}
+
+
+def _cases(params, rng):
+    """Reachable (pose, load, pitch-stiffness target) cases inside the work range."""
+    cases = []
+    while len(cases) < N_CASES:
+        pose = (rng.uniform(-0.4, 0.4), rng.uniform(-0.15, 0.15))
+        load = (rng.uniform(-20.0, 20.0), rng.uniform(-5.0, 5.0))
+        probe = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=1e6)
+        if "pitch_stiffness" not in probe.reachable_range:
+            continue
+        lo, hi = probe.reachable_range["pitch_stiffness"]
+        target = lo + rng.uniform(0.1, 0.9) * (hi - lo)
+        res = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=target)
+        if res.success:
+            cases.append((pose, load, target, res))
+    return cases
+
+
+def cpu_time_calls(fn, repeats: int, warmup: int = 10) -> dict:
+    """Like common.time_calls but on this thread's CPU time (CLOCK_THREAD_CPUTIME_ID): excludes
+    the time the shared host deschedules us, which dominates wall-clock p99 here."""
+    from common import percentile
+
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.thread_time_ns()
+        fn()
+        samples.append((time.thread_time_ns() - t0) / 1e3)
+    return {"median_us": statistics.median(samples), "p99_us": percentile(samples, 99)}
+
+
+def _cycler(items):
+    it = itertools.cycle(items)
+    return lambda: next(it)
+
+
+def run() -> dict:
+    params = load_params()
+    rng = np.random.default_rng(20240611)
+    cases = _cases(params, rng)
+    ref = _reference_speed()
+    out: dict = {"n_cases": len(cases), "ref_pow_ns_start": ref["pow_ns"], "ref_loop_ns_start": ref["loop_ns"]}
+
+    # --- K evaluation (eq. 3.18) at solved configurations
+    k_args = [(c[3].pose.tolist(), c[3].actuator_lengths.tolist()) for c in cases]
+    nxt = _cycler(k_args)
+
+    def k_eval():
+        pose, qa = nxt()
+        return stiffness.stiffness_matrix(params, pose, qa)
+
+    t = time_calls(k_eval, REPEATS)
+    out["k_eval_us_median"], out["k_eval_us_p99"] = t["median_us"], t["p99_us"]
+    t = cpu_time_calls(k_eval, REPEATS)
+    out["k_eval_cpu_us_median"], out["k_eval_cpu_us_p99"] = t["median_us"], t["p99_us"]
+
+    # --- forward solve (Alg. 2) from a cold start (no x0) and warm-started
+    f_args = [(c[3].actuator_lengths.tolist(), c[1], c[3].pose.tolist()) for c in cases]
+    nxt_f = _cycler(f_args)
+
+    def forward():
+        qa, load, _ = nxt_f()
+        res = quasistatic.solve_forward(params, qa, load)
+        return res.pose
+
+    t = time_calls(forward, REPEATS)
+    out["forward_us_median"], out["forward_us_p99"] = t["median_us"], t["p99_us"]
+    t = cpu_time_calls(forward, REPEATS)
+    out["forward_cpu_us_median"], out["forward_cpu_us_p99"] = t["median_us"], t["p99_us"]
+    nxt_fw = _cycler(f_args)
+
+    def forward_warm():
+        qa, load, pose = nxt_fw()
+        pert = (pose[0] + 1e-3, pose[1] - 1e-3)
+        return quasistatic.solve_forward(params, qa, load, x0=pert).pose
+
+    t = time_calls(forward_warm, REPEATS)
+    out["forward_warm_us_median"], out["forward_warm_us_p99"] = t["median_us"], t["p99_us"]
+
+    # --- inverse solve with a pitch-stiffness target (default: reachable range reported too)
+    i_args = [(c[0], c[1], c[2]) for c in cases]
+    nxt_i = _cycler(i_args)
+
+    def inverse():
+        pose, load, target = nxt_i()
+        res = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=target)
+        return res.actuator_lengths  # what a controller uses
+
+    t = time_calls(inverse, REPEATS)
+    out["inverse_us_median"], out["inverse_us_p99"], out["inverse_us_max"] = t["median_us"], t["p99_us"], t["max_us"]
+    t = cpu_time_calls(inverse, REPEATS)
+    out["inverse_cpu_us_median"], out["inverse_cpu_us_p99"] = t["median_us"], t["p99_us"]
+    nxt_n = _cycler(i_args)
+
+    def inverse_norange():
+        pose, load, target = nxt_n()
+        res = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=target,
+                                        report_range=False)
+        return res.actuator_lengths
+
+    t = time_calls(inverse_norange, REPEATS)
+    out["inverse_norange_us_median"], out["inverse_norange_us_p99"] = t["median_us"], t["p99_us"]
+    nxt_r = _cycler(i_args)
+
+    def inverse_with_range():
+        # the reachable pitch and roll stiffness ranges are computed on first access
+        pose, load, target = nxt_r()
+        res = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=target)
+        return res.actuator_lengths, res.reachable_range
+
+    t = time_calls(inverse_with_range, REPEATS // 2)
+    out["inverse_with_ranges_us_median"], out["inverse_with_ranges_us_p99"] = t["median_us"], t["p99_us"]
+    w_args = [(c[0], c[1], c[2], c[3]) for c in cases]
+    nxt_w = _cycler(w_args)
+
+    def inverse_warm():
+        # control-loop style: warm start from the previous solution, slightly moved target
+        pose, load, target, prev = nxt_w()
+        res = quasistatic.solve_inverse(params, (pose[0] + 2e-3, pose[1]), load, "pitch_stiffness",
+                                        pitch_stiffness=target * 1.01, warm_start=prev, report_range=False)
+        return res.actuator_lengths
+
+    t = time_calls(inverse_warm, REPEATS)
+    out["inverse_warm_us_median"], out["inverse_warm_us_p99"] = t["median_us"], t["p99_us"]
+    nxt_e = _cycler(i_args)
+
+    def inverse_energy():
+        pose, load, _ = nxt_e()
+        return quasistatic.solve_inverse(params, pose, load, "min_energy").actuator_lengths
+
+    t = time_calls(inverse_energy, REPEATS // 2)
+    out["inverse_min_energy_us_median"], out["inverse_min_energy_us_p99"] = t["median_us"], t["p99_us"]
+    iters = [quasistatic.solve_inverse(params, *a[:2], "pitch_stiffness", pitch_stiffness=a[2]).iterations
+             for a in i_args]
+    out["inverse_evaluations_median"] = float(statistics.median(iters))
+
+    # --- whole gait cycle (thesis 4.6): 51 stance points, warm-started, weighted fit 800/900 Nm/rad
+    profile = gait.load_stance_profile()
+    p_gait = gait.study_params(params, profile)
+    cfg = profile.study["modes"]["predefined_stiffness"]
+    cfg_e = profile.study["modes"]["energy_optimal"]
+    samples = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        gait.solve_stance(p_gait, profile, "predefined_stiffness", cfg, back_compute=False)
+        samples.append((time.perf_counter() - t0) * 1e3)
+    out["gait_cycle_ms"] = statistics.median(samples)
+    samples = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        gait.solve_stance(p_gait, profile, "energy_optimal", cfg_e, back_compute=False)
+        samples.append((time.perf_counter() - t0) * 1e3)
+    out["gait_cycle_energy_ms"] = statistics.median(samples)
+    out["gait_points"] = int(profile.study.get("n_points", 51))
+
+    # --- the thesis's way on the same cases
+    th_cases = cases[:10]
+    nxt_t = _cycler(th_cases)
+    results = []
+
+    def thesis_inverse():
+        pose, load, target, ours = nxt_t()
+        r = quasistatic.thesis_inverse_stiffness(params, pose, target, float(ours.stiffness_matrix[1, 1]))
+        results.append((r, pose, load, target))
+        return r
+
+    t = time_calls(thesis_inverse, THESIS_REPEATS, warmup=2)
+    out["thesis_inverse_us_median"], out["thesis_inverse_us_p99"] = t["median_us"], t["p99_us"]
+    out["speedup_vs_thesis"] = out["thesis_inverse_us_median"] / out["inverse_us_median"]
+    out["speedup_vs_thesis_norange"] = out["thesis_inverse_us_median"] / out["inverse_norange_us_median"]
+    # quality of the thesis-style answers: equilibrium under the requested load (Alg. 5 drops it)
+    eq_res, k_err = [], []
+    for r, pose, load, target in results[:10]:
+        qa = r.x[:3]
+        try:
+            k = stiffness.stiffness(params, pose, qa)
+        except ValueError:
+            continue
+        eq_res.append(float(np.linalg.norm(k.torque - np.array(load))))
+        k_err.append(abs(k.matrix[0, 0] - target) / target)
+    out["thesis_inverse_equilibrium_residual_Nm_median"] = statistics.median(eq_res) if eq_res else float("nan")
+    out["thesis_inverse_pitch_rel_error_median"] = statistics.median(k_err) if k_err else float("nan")
+    nxt_tf = _cycler(f_args[:10])
+
+    def thesis_forward():
+        qa, load, _ = nxt_tf()
+        return quasistatic.thesis_forward(params, qa, load)
+
+    t = time_calls(thesis_forward, THESIS_REPEATS, warmup=2)
+    out["thesis_forward_us_median"], out["thesis_forward_us_p99"] = t["median_us"], t["p99_us"]
+    out["forward_speedup_vs_thesis"] = out["thesis_forward_us_median"] / out["forward_us_median"]
+    ref = _reference_speed()
+    out["ref_pow_ns_end"], out["ref_loop_ns_end"] = ref["pow_ns"], ref["loop_ns"]
+    return out
+
+
+if __name__ == "__main__":
+    for key, value in run().items():
+        print(f"model.{key:45s} {value:.4g}" if isinstance(value, float) else f"model.{key:45s} {value}")

@@ -1,0 +1,290 @@
+"""Pneumatic spring of each VSM leg: the closed double-acting cylinder of thesis 3.4.
+
+Force law (eq. 3.16, isentropic eq. 3.15), q = q_f spring deflection [m], q > 0 = extended:
+
+    F(q) = c_a (d_a + q)^-kappa - c_b (d_b - q)^-kappa,   c_a = A p0_a d_a^kappa, c_b = A p0_b d_b^kappa,
+
+d_a = V0_a / A, d_b = V0_b / A. For the symmetric spring (p0_a = p0_b = p0, d_a = d_b = d0) this is
+eq. 3.17, F = c0 [(d0 + q)^-kappa - (d0 - q)^-kappa], c0 = p0 A d0^kappa.
+Sign (eq. 3.17): positive F = the leg pushes; the force is restoring, so an extended spring (q > 0)
+gives a negative (pulling) force and the rate dF/dq is negative everywhere. The model is valid
+for -d_a < q < d_b; every public function raises ValueError outside it or on NaN.
+
+All public functions take a :class:`~vsm_control.model.params.SpringParams` and a float or an
+array (e.g. the three legs) and return the same shape. :class:`SpringLaw` is the scalar fast path
+(plain floats, math module) the solvers use.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import Limits, SpringParams
+
+_NEWTON_MAX_ITER = 60
+
+
+class SpringLaw:
+    """Scalar evaluator of eq. 3.16 with precomputed constants (no checks: callers keep q in range)."""
+
+    __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
+                 "_e_a0", "_e_b0", "_tol", "_tab_q", "_tab_m", "_tab_inv_scale", "_tab_u0", "_tab_inv_du",
+                 "_tab_last")
+
+    def __init__(self, spring: SpringParams):
+        k = float(spring.kappa)
+        self.kappa = k
+        self.area = float(spring.area)
+        self.c_a = float(spring.c_a)
+        self.c_b = float(spring.c_b)
+        self.d_a = float(spring.d_a)
+        self.d_b = float(spring.d_b)
+        self.p0_a = float(spring.p0_a)
+        self.p0_b = float(spring.p0_b)
+        # F is convex for q < q_inflection and concave above: Newton started on the correct side of
+        # the root converges monotonically (used by deflection()).
+        rho = (self.c_b / self.c_a) ** (1.0 / (k + 2.0))
+        self.q_inflection = (self.d_b - rho * self.d_a) / (1.0 + rho)
+        self.f_inflection = self.force(self.q_inflection)
+        self._e_a0 = self.d_a ** (1.0 - k)
+        self._e_b0 = self.d_b ** (1.0 - k)
+        self._tol = 1e-15 * (self.d_a + self.d_b)
+        self._build_table()
+
+    def force(self, q: float) -> float:
+        """F(q) [N], eq. 3.16."""
+        k = self.kappa
+        return self.c_a * (self.d_a + q) ** -k - self.c_b * (self.d_b - q) ** -k
+
+    def rate(self, q: float) -> float:
+        """dF/dq [N/m] (negative)."""
+        k = self.kappa
+        return -k * (self.c_a * (self.d_a + q) ** (-k - 1.0) + self.c_b * (self.d_b - q) ** (-k - 1.0))
+
+    def force_and_rate(self, q: float) -> tuple[float, float]:
+        k = self.kappa
+        a = self.d_a + q
+        b = self.d_b - q
+        fa = self.c_a * a ** -k
+        fb = self.c_b * b ** -k
+        return fa - fb, -k * (fa / a + fb / b)
+
+    def rate_and_curvature(self, q: float) -> tuple[float, float]:
+        """(dF/dq [N/m], d2F/dq2 [N/m^2])."""
+        k = self.kappa
+        a = self.d_a + q
+        b = self.d_b - q
+        fa = self.c_a * a ** -k
+        fb = self.c_b * b ** -k
+        return -k * (fa / a + fb / b), k * (k + 1.0) * (fa / (a * a) - fb / (b * b))
+
+    def energy(self, q: float) -> float:
+        """Stored energy relative to q = 0 [J]: e(q) = -int_0^q F dq (so de/dq = -F)."""
+        k1 = self.kappa - 1.0
+        return (self.c_a * ((self.d_a + q) ** -k1 - self._e_a0)
+                + self.c_b * ((self.d_b - q) ** -k1 - self._e_b0)) / k1
+
+    def pressures(self, q: float) -> tuple[float, float]:
+        """Absolute chamber pressures (p_a, p_b) [Pa], eq. 3.15."""
+        k = self.kappa
+        return self.p0_a * (self.d_a / (self.d_a + q)) ** k, self.p0_b * (self.d_b / (self.d_b - q)) ** k
+
+    def deflection(self, force: float, q_guess: float | None = None) -> float:
+        """q with F(q) = force [m] (inverse of eq. 3.16), converged to ~1e-15 of the gap to the
+        nearer chamber end.
+
+        Fast path: cubic Hermite table of q over u = asinh(force / scale) (error ~1e-7 d0), one or
+        two Newton steps. Any doubt (outside the table, a step leaving the chamber range or not
+        contracting) falls back to :meth:`deflection_safe`, which is monotone by construction.
+        """
+        if q_guess is None:
+            u = math.asinh(force * self._tab_inv_scale)
+            pos = (u - self._tab_u0) * self._tab_inv_du
+            j = int(pos)
+            if 0 <= j < self._tab_last:
+                t = pos - j
+                q0 = self._tab_q[j]
+                q1 = self._tab_q[j + 1]
+                m0 = self._tab_m[j]
+                m1 = self._tab_m[j + 1]
+                t2 = t * t
+                t3 = t2 * t
+                q = ((2.0 * t3 - 3.0 * t2 + 1.0) * q0 + (t3 - 2.0 * t2 + t) * m0
+                     + (3.0 * t2 - 2.0 * t3) * q1 + (t3 - t2) * m1)
+                k = self.kappa
+                da, db, ca, cb = self.d_a, self.d_b, self.c_a, self.c_b
+                prev = math.inf
+                for _ in range(6):
+                    a = da + q
+                    b = db - q
+                    if a <= 0.0 or b <= 0.0:
+                        break
+                    fa = ca * a ** -k
+                    fb = cb * b ** -k
+                    step = (fa - fb - force) / (k * (fa / a + fb / b))
+                    q += step
+                    st = abs(step)
+                    if st <= 1e-8 * (a if a < b else b):
+                        if -da < q < db:
+                            return q
+                        break
+                    if st >= prev:
+                        break
+                    prev = st
+        return self.deflection_safe(force, q_guess)
+
+    def deflection_safe(self, force: float, q_guess: float | None = None) -> float:
+        """q with F(q) = force [m]: Newton from a one-sided bound, monotone, to ~1e-15 relative.
+
+        Without a guess the start is the root of a bounding law (exact at F(q_inflection) and for
+        |F| -> inf), so it never overshoots the chamber ends. ``q_guess`` is used only when it lies
+        on the safe side of the root (monotone convergence preserved).
+        """
+        k = self.kappa
+        qi = self.q_inflection
+        upper = force <= self.f_inflection  # root at q >= qi: concave branch, approach from above
+        q = None
+        if q_guess is not None and -self.d_a < q_guess < self.d_b:
+            f = self.force(q_guess)
+            if upper and qi <= q_guess and f <= force:
+                q = q_guess
+            elif not upper and q_guess <= qi and f >= force:
+                q = q_guess
+        if q is None:
+            if upper:
+                q = self.d_b - ((self.c_a * (self.d_a + qi) ** -k - force) / self.c_b) ** (-1.0 / k)
+            else:
+                q = -self.d_a + ((self.c_b * (self.d_b - qi) ** -k + force) / self.c_a) ** (-1.0 / k)
+        # quadratic convergence: once |step| <= 1e-8 of the gap to the nearer chamber end the
+        # remaining error is below ~1e-15 of that gap, so the step is applied and the loop ends.
+        da, db, ca, cb = self.d_a, self.d_b, self.c_a, self.c_b
+        for _ in range(_NEWTON_MAX_ITER):
+            a = da + q
+            b = db - q
+            fa = ca * a ** -k
+            fb = cb * b ** -k
+            step = (fa - fb - force) / (k * (fa / a + fb / b))
+            q += step
+            if abs(step) <= 1e-8 * (a if a < b else b):
+                break
+        return q
+
+    def _build_table(self, n_nodes: int = 257, span: float = 1e3) -> None:
+        """Hermite table of q(u), u = asinh(F / scale), for |F| <= span * A (p0_a + p0_b)."""
+        k = self.kappa
+        force_scale = self.c_a * self.d_a ** -k + self.c_b * self.d_b ** -k  # A (p0_a + p0_b) [N]
+        scale = 0.05 * force_scale
+        u_max = math.asinh(span * force_scale / scale)
+        du = 2.0 * u_max / (n_nodes - 1)
+        qs, ms = [], []
+        for j in range(n_nodes):
+            u = -u_max + j * du
+            f = scale * math.sinh(u)
+            q = self.deflection_safe(f)
+            # dq/du = (dq/dF) (dF/du) = scale cosh(u) / F'(q), times du for the unit interval
+            ms.append(scale * math.cosh(u) / self.rate(q) * du)
+            qs.append(q)
+        self._tab_q = tuple(qs)
+        self._tab_m = tuple(ms)
+        self._tab_inv_scale = 1.0 / scale
+        self._tab_u0 = -u_max
+        self._tab_inv_du = 1.0 / du
+        self._tab_last = n_nodes - 1
+
+    def deflection_for_pressure(self, p_max: float) -> tuple[float, float]:
+        """Deflection interval (q_lo, q_hi) [m] in which both chamber pressures stay <= p_max [Pa]."""
+        k = self.kappa
+        if math.isinf(p_max):
+            return -self.d_a, self.d_b
+        q_lo = self.d_a * ((self.p0_a / p_max) ** (1.0 / k) - 1.0)  # chamber a compressed
+        q_hi = self.d_b * (1.0 - (self.p0_b / p_max) ** (1.0 / k))  # chamber b compressed
+        return q_lo, q_hi
+
+
+# --------------------------------------------------------------------------------------------
+# vectorised public API
+# --------------------------------------------------------------------------------------------
+def _as_q(spring: SpringParams, q_f, name: str = "q_f") -> np.ndarray:
+    q = np.asarray(q_f, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"{name}: must be finite, got {q_f!r}")
+    if np.any(q <= -spring.d_a) or np.any(q >= spring.d_b):
+        raise ValueError(
+            f"{name}: {q_f!r} m outside the spring's chamber range (-{spring.d_a:.6g}, {spring.d_b:.6g}) m")
+    return q
+
+
+def _out(x: np.ndarray):
+    return float(x) if x.ndim == 0 else x
+
+
+def spring_force(spring: SpringParams, q_f):
+    """Leg force F(q_f) [N] of eq. 3.16/3.17; positive = the leg pushes (q_f > 0 gives F < 0)."""
+    q = _as_q(spring, q_f)
+    k = spring.kappa
+    return _out(spring.c_a * (spring.d_a + q) ** -k - spring.c_b * (spring.d_b - q) ** -k)
+
+
+def spring_rate(spring: SpringParams, q_f):
+    """dF/dq_f [N/m] (negative for this restoring law)."""
+    q = _as_q(spring, q_f)
+    k = spring.kappa
+    return _out(-k * (spring.c_a * (spring.d_a + q) ** (-k - 1.0) + spring.c_b * (spring.d_b - q) ** (-k - 1.0)))
+
+
+def spring_stiffness(spring: SpringParams, q_f):
+    """Axial spring stiffness -dF/dq_f [N/m] (positive)."""
+    return _out(-np.asarray(spring_rate(spring, q_f)))
+
+
+def spring_energy(spring: SpringParams, q_f):
+    """Stored energy relative to q_f = 0 [J], e = -int_0^q_f F dq (integral of eq. 3.16)."""
+    q = _as_q(spring, q_f)
+    k1 = spring.kappa - 1.0
+    e = (spring.c_a * ((spring.d_a + q) ** -k1 - spring.d_a ** -k1)
+         + spring.c_b * ((spring.d_b - q) ** -k1 - spring.d_b ** -k1)) / k1
+    return _out(e)
+
+
+def chamber_pressures(spring: SpringParams, q_f):
+    """Absolute chamber pressures (p_a, p_b) [Pa] (eq. 3.15); arrays of q_f's shape."""
+    q = _as_q(spring, q_f)
+    k = spring.kappa
+    p_a = spring.p0_a * (spring.d_a / (spring.d_a + q)) ** k
+    p_b = spring.p0_b * (spring.d_b / (spring.d_b - q)) ** k
+    return _out(p_a), _out(p_b)
+
+
+def spring_deflection(spring: SpringParams, force):
+    """Inverse law: deflection q_f [m] with F(q_f) = force [N]; any finite force (F is a bijection
+    onto R over the chamber range). Converges monotonically from a bounding start (SpringLaw)."""
+    f = np.asarray(force, dtype=float)
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f"force: must be finite, got {force!r}")
+    law: SpringLaw = spring.law
+    k = law.kappa
+    qi = law.q_inflection
+    upper = f <= law.f_inflection
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        q_up = law.d_b - ((law.c_a * (law.d_a + qi) ** -k - f) / law.c_b) ** (-1.0 / k)
+        q_lo = -law.d_a + ((law.c_b * (law.d_b - qi) ** -k + f) / law.c_a) ** (-1.0 / k)
+    q = np.where(upper, q_up, q_lo)
+    for _ in range(_NEWTON_MAX_ITER):
+        a = law.d_a + q
+        b = law.d_b - q
+        fa = law.c_a * a ** -k
+        fb = law.c_b * b ** -k
+        step = (fa - fb - f) / (k * (fa / a + fb / b))
+        q = q + step
+        if np.all(np.abs(step) <= 1e-8 * np.minimum(a, b)):
+            break
+    return _out(q)
+
+
+def deflection_limits(spring: SpringParams, limits: Limits) -> tuple[float, float]:
+    """Admissible spring deflection interval [m]: |q_f| <= max_spring_stroke and both chamber
+    pressures <= max_chamber_pressure."""
+    q_lo, q_hi = spring.law.deflection_for_pressure(limits.max_chamber_pressure)
+    s = limits.max_spring_stroke
+    return max(q_lo, -s), min(q_hi, s)
