@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 
 from support.message_fill import filled, message_types
 from support.ros_process import python_module, start_process, stop_process, wait_for
-from vsm_interfaces.srv import SolveInverse
+from vsm_interfaces.srv import InjectFault, SolveInverse
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 DISCOVERY_TIMEOUT_S = 20.0  # DDS discovery of a new process takes 0-3 s here; generous for a loaded CI
@@ -80,3 +80,14 @@ def test_solve_inverse_service_round_trip(ros_node):
     assert math.isnan(sp.roll_stiffness)
     assert list(answer.solution.external_torque) == [2.5, -1.0]
     assert answer.solution.status_text == "echo"
+
+
+def test_inject_fault_service_round_trip(ros_node):
+    client = ros_node.create_client(InjectFault, "/roundtrip/inject_fault")
+    wait_for(lambda: client.service_is_ready(), DISCOVERY_TIMEOUT_S, _spin(ros_node), "echo service")
+    future = client.call_async(InjectFault.Request(fault="drive_fault", target="vsm_leg_2", value=7.0,
+                                                   persistent=True))
+    wait_for(future.done, DISCOVERY_TIMEOUT_S, _spin(ros_node), "service answer")
+    answer = future.result()
+    assert answer.success and answer.handle == 7
+    assert answer.message == "drive_fault|vsm_leg_2|7.0|True"

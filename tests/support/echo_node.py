@@ -11,7 +11,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 
 from support.message_fill import message_types
-from vsm_interfaces.srv import SolveInverse
+from vsm_interfaces.srv import InjectFault, SolveInverse
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -25,7 +25,14 @@ class EchoNode(Node):
             self._keep.append(self.create_subscription(
                 cls, f"/roundtrip/{cls.__name__}", lambda msg, pub=pub: pub.publish(msg), QOS))
         self.create_service(SolveInverse, "/roundtrip/solve_inverse", self._solve)
+        self.create_service(InjectFault, "/roundtrip/inject_fault", self._inject)
         print("echo node ready", flush=True)
+
+    def _inject(self, request, response):
+        response.success = True
+        response.message = f"{request.fault}|{request.target}|{request.value}|{request.persistent}"
+        response.handle = int(request.value)
+        return response
 
     def _solve(self, request, response):
         response.success = True

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RigState.msg"
   "msg/ControllerState.msg"
   "srv/SolveInverse.srv"
+  "srv/InjectFault.srv"
   DEPENDENCIES std_msgs
 )
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from vsm_control.controller.logic import (
-    MODE_COMPLIANT, MODE_HOLD_POSE, STATUS_INVALID_SETPOINT, STATUS_OK, STATUS_RIG_FAULT,
+    MODE_COMPLIANT, MODE_HOLD_POSE, STATUS_INVALID_SETPOINT, STATUS_NO_RIG_STATE, STATUS_OK, STATUS_RIG_FAULT,
     STATUS_UNREACHABLE, ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
 )
 from vsm_control.model import quasistatic
@@ -87,6 +87,7 @@ def test_command_ramp_respects_the_actuator_speed(params):
     ctrl.step(now)
     for _ in range(50):
         now += DT
+        ctrl.update_rig(RigMeasurement(now, meas.pose, meas.leg_forces, meas.actuator_positions, True, False))
         result = ctrl.step(now)
         step = np.linalg.norm(result.command - previous)
         assert step <= cfg.max_actuator_speed * DT * (1 + 1e-9)
@@ -129,6 +130,16 @@ def test_compliant_mode_deflects_by_the_compliance(params):
     loaded = quasistatic.solve_forward(params, result.command, df, x0=fwd0.pose)
     predicted = -np.linalg.solve(stiffness, df)
     np.testing.assert_allclose(loaded.pose - fwd0.pose, predicted, rtol=0.05, atol=1e-6)
+
+
+def test_stale_rig_state_sends_nothing(params):
+    ctrl = StiffnessController(params, ControllerConfig(rig_state_timeout=0.5))
+    _, meas = rig_measurement(params, neutral_q_a(params), (0.0, 0.0), 0.0)
+    ctrl.update_rig(meas)
+    assert ctrl.set_setpoint(Setpoint(0.05, 0.0))[0] == STATUS_OK
+    assert ctrl.step(0.1).command is not None
+    result = ctrl.step(0.7)
+    assert result.status == STATUS_NO_RIG_STATE and result.command is None
 
 
 def test_fault_then_recovery_restarts_from_the_measured_positions(params):

@@ -1,11 +1,13 @@
 # What the testbed's control unit (the rigid 2-leg load mechanism under the end-effector) applies.
 
 uint8 MODE_OFF = 0                 # load drives hold their current position
-uint8 MODE_TORQUE = 1              # apply end-effector torque `torque`; the driver maps it to leg forces
+uint8 MODE_TORQUE = 1              # apply torque `torque` on the end-effector; the driver maps it to the 2 leg forces
 uint8 MODE_LEG_POSITION = 2        # drive the 2 load legs to `leg_targets` [m]
 uint8 MODE_LEG_FORCE = 3           # apply leg forces `leg_targets` [N] (positive = leg pushes)
 
 std_msgs/Header header
 uint8 mode                         # MODE_*
-float64[2] torque                  # [f_pitch, f_roll] on the end-effector [Nm], frame {b} (MODE_TORQUE)
+# Torque the control unit applies ON the end-effector [t_pitch, t_roll] [Nm], frame {b} (MODE_TORQUE):
+# J_lu^T F_lu = torque. The VSM legs then carry the load f = -torque (StiffnessSetpoint's sense).
+float64[2] torque
 float64[2] leg_targets             # [m] (MODE_LEG_POSITION) or [N] (MODE_LEG_FORCE)

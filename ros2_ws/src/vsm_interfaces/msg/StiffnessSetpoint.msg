@@ -17,6 +17,9 @@ float64 pitch                      # beta [rad], about y of {b}
 float64 roll                       # gamma [rad], about x of {b}
 float64 pitch_stiffness            # target k_pitch [Nm/rad]; NaN = no preference
 float64 roll_stiffness             # target k_roll [Nm/rad]; NaN = no preference
-float64[2] feedforward_torque      # expected external torque [f_pitch, f_roll] on the end-effector [Nm], frame {b}
+# Expected ankle load f = [f_pitch, f_roll] [Nm], frame {b}, in the thesis's sense (eq. 3.12): the
+# torque the VSM legs carry at equilibrium, f = J_dagger^T tau (the environment, e.g. the control
+# unit, acts on the end-effector with -f). For a gait: the ankle moment, > 0 plantarflexing.
+float64[2] feedforward_torque
 uint8 mode                         # MODE_*
 uint8 objective                    # OBJECTIVE_*

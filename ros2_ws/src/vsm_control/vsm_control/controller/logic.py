@@ -221,10 +221,14 @@ class StiffnessController:
         self._rig_was_ready = rig_ready
         if sp is None:
             return StepResult(None, STATUS_IDLE, "no valid setpoint yet", None)
+        if self.rig is not None and not rig_fresh:
+            # The driver went silent (e.g. its process died): command nothing; the rig's drives
+            # hold, and a restarted driver re-synchronises before the ramp restarts from there.
+            return StepResult(None, STATUS_NO_RIG_STATE,
+                              f"no RigState for more than {self.config.rig_state_timeout} s; sending no commands", sp)
         if sp.mode == MODE_HOLD_POSE:
             if not rig_fresh:
-                return StepResult(self._command, STATUS_NO_RIG_STATE,
-                                  "hold-pose mode needs a fresh RigState; holding the last command", sp)
+                return StepResult(None, STATUS_NO_RIG_STATE, "hold-pose mode needs a fresh RigState", sp)
             gain = self.config.load_filter_gain
             self._load_estimate = self._load_estimate + gain * (self.measured_external_torque() - self._load_estimate)
             load = self._load_estimate

@@ -93,7 +93,7 @@ class DemoNode(Node):
         load = LoadCommand()
         load.header.stamp = sp.header.stamp
         load.mode = LoadCommand.MODE_TORQUE
-        load.torque = [float(torque), 0.0]
+        load.torque = [-float(torque), 0.0]  # the control unit applies -f so the legs carry f
         self.load_pub.publish(load)
 
     def release_load(self) -> None:

@@ -1,0 +1,185 @@
+"""The whole rig as the integration tests run it: three processes over real DDS and CAN frames.
+
+  rig process     `vsm_sim rig --serve 127.0.0.1:PORT --model dynamic --sensor-noise --ros`: the
+                  dynamic rig model behind simulated CANopen devices, hosting a python-can-remote
+                  websocket bridge on loopback; its ROS side only injects faults.
+  driver process  `vsm_control driver` with interface=remote on that bridge (the same code path as
+                  socketcan on the rig: only the interface differs).
+  controller      `vsm_control controller`.
+The test process is a fourth ROS participant: it publishes setpoints and load commands, watches
+RigState / ControllerState / ActuatorCommand and calls the lifecycle, recover and fault services.
+Everything waits on topics and node states, never on fixed sleeps.
+"""
+from __future__ import annotations
+
+import math
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from vsm_control.demo.system import (LifecycleClient, ManagedProcess, controller_process, driver_process,
+                                     executable, wait_until)
+from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
+from vsm_interfaces.srv import InjectFault
+
+QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
+SERVICE_TIMEOUT = 20.0      # [s]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class RigSystem(Node):
+    def __init__(self, log_dir: Path):
+        super().__init__("vsm_integration_test")
+        self.log_dir = log_dir
+        self.port = free_port()
+        self.rig_state: RigState | None = None
+        self.controller_state: ControllerState | None = None
+        self.commands: list[ActuatorCommand] = []
+        self.rig_states_seen = 0
+        self.create_subscription(RigState, "vsm/rig_state", self._on_rig_state, QOS)
+        self.create_subscription(ControllerState, "vsm/controller_state",
+                                 lambda m: setattr(self, "controller_state", m), QOS)
+        self.create_subscription(ActuatorCommand, "vsm/actuator_command", self.commands.append, QOS)
+        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
+        self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
+        self.lifecycle = LifecycleClient(self)
+        self.recover_client = self.create_client(Trigger, "vsm/recover")
+        self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
+        self.rig = ManagedProcess("rig", [executable("vsm_sim", "rig"), "--serve", f"127.0.0.1:{self.port}",
+                                          "--model", "dynamic", "--sensor-noise", "--ros"], log_dir / "rig.log")
+        self.driver = self._driver_process()
+        self.controller = controller_process(log_dir)
+
+    def _driver_process(self) -> ManagedProcess:
+        return driver_process(self.log_dir, "driver_sim.yaml", [
+            "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{self.port}/"])
+
+    def _on_rig_state(self, msg: RigState) -> None:
+        self.rig_state = msg
+        self.rig_states_seen += 1
+
+    # -- waiting ---------------------------------------------------------------------------------
+    def spin(self, timeout: float = 0.01) -> None:
+        rclpy.spin_once(self, timeout_sec=timeout)
+
+    def wait(self, condition, timeout: float, what: str) -> None:
+        wait_until(condition, timeout, self.spin, what)
+
+    def wait_rig_states(self, count: int, timeout: float = 10.0) -> None:
+        """Wait for `count` new RigState messages (the state then reflects the present)."""
+        start = self.rig_states_seen
+        self.wait(lambda: self.rig_states_seen - start >= count, timeout, f"{count} RigState messages")
+
+    def pose(self) -> np.ndarray:
+        return np.array([self.rig_state.pitch, self.rig_state.roll])
+
+    def settled_pose(self, samples: int = 50) -> np.ndarray:
+        """Mean measured pose over `samples` RigStates [rad] (averages the sensor noise)."""
+        poses = []
+        start = self.rig_states_seen
+        def collect():
+            if self.rig_states_seen > start + len(poses):
+                poses.append(self.pose())
+            return len(poses) >= samples
+        self.wait(collect, samples * 0.1 + 10.0, "pose samples")
+        return np.mean(poses, axis=0)
+
+    def wait_pose(self, target, tolerance: float, timeout: float) -> None:
+        target = np.asarray(target, dtype=float)
+        self.wait(lambda: self.rig_state is not None and np.max(np.abs(self.pose() - target)) < tolerance,
+                  timeout, f"pose within {tolerance} rad of {target.tolist()}")
+
+    def wait_stationary(self, tolerance: float = 2e-4, window: float = 1.0, timeout: float = 20.0) -> np.ndarray:
+        """Wait until the mean pose over consecutive `window`-s windows changes by < tolerance [rad]."""
+        deadline = time.monotonic() + timeout
+        previous = self.settled_pose(int(window * 100))
+        while time.monotonic() < deadline:
+            current = self.settled_pose(int(window * 100))
+            if np.max(np.abs(current - previous)) < tolerance:
+                return current
+            previous = current
+        raise TimeoutError(f"pose not stationary within {timeout} s (last change {np.abs(current - previous)})")
+
+    # -- commanding ------------------------------------------------------------------------------
+    def send_setpoint(self, pitch, roll, pitch_stiffness=math.nan, roll_stiffness=math.nan,
+                      torque=(0.0, 0.0), mode=StiffnessSetpoint.MODE_COMPLIANT, objective=0) -> None:
+        sp = StiffnessSetpoint()
+        sp.header.stamp = self.get_clock().now().to_msg()
+        sp.pitch, sp.roll = float(pitch), float(roll)
+        sp.pitch_stiffness, sp.roll_stiffness = float(pitch_stiffness), float(roll_stiffness)
+        sp.feedforward_torque = [float(t) for t in torque]
+        sp.mode, sp.objective = mode, objective
+        self.setpoint_pub.publish(sp)
+
+    def send_load_torque(self, torque) -> None:
+        """The control unit applies `torque` ON the end-effector [Nm] (the legs then carry -torque)."""
+        load = LoadCommand()
+        load.header.stamp = self.get_clock().now().to_msg()
+        load.mode = LoadCommand.MODE_TORQUE if any(torque) else LoadCommand.MODE_OFF
+        load.torque = [float(t) for t in torque]
+        self.load_pub.publish(load)
+
+    def call(self, client, request, timeout: float = SERVICE_TIMEOUT):
+        self.wait(client.service_is_ready, timeout, f"service {client.srv_name}")
+        future = client.call_async(request)
+        self.wait(future.done, timeout, f"answer of {client.srv_name}")
+        return future.result()
+
+    def inject(self, fault: str, target: str = "", value: float = 0.0, persistent: bool = False):
+        answer = self.call(self.fault_client, InjectFault.Request(fault=fault, target=target, value=float(value),
+                                                                  persistent=persistent))
+        assert answer.success, answer.message
+        return answer
+
+    def recover(self):
+        return self.call(self.recover_client, Trigger.Request())
+
+    # -- processes -------------------------------------------------------------------------------
+    def start_rig(self) -> None:
+        self.rig.start()
+        self.wait(lambda: "vsm_sim rig ready" in self.rig.log_path.read_text(), STARTUP_TIMEOUT,
+                  "the rig process ready")
+
+    def start_driver(self) -> None:
+        self.driver = self._driver_process() if self.driver.proc is not None else self.driver
+        self.driver.start()
+        self.lifecycle.wait_ready(STARTUP_TIMEOUT)
+        assert self.lifecycle.transition("configure"), self.driver.log_path.read_text()[-3000:]
+        assert self.lifecycle.transition("activate"), self.driver.log_path.read_text()[-3000:]
+        self.wait(lambda: self.rig_state is not None and self.rig_state.enabled, STARTUP_TIMEOUT, "the rig enabled")
+
+    def start_controller(self) -> None:
+        if self.controller.proc is not None:
+            self.controller = controller_process(self.log_dir)
+        self.controller.start()
+        self.wait(lambda: self.controller_state is not None, STARTUP_TIMEOUT, "ControllerState")
+
+    def start(self) -> "RigSystem":
+        self.start_rig()
+        self.start_driver()
+        self.start_controller()
+        return self
+
+    def stop(self) -> None:
+        for proc in (self.controller, self.driver, self.rig):
+            if proc.proc is not None:
+                proc.stop()
+
+    def logs(self) -> str:
+        parts = []
+        for proc in (self.rig, self.driver, self.controller):
+            if proc.log_path.exists():
+                parts.append(f"--- {proc.name} ---\n{proc.log_path.read_text()[-2500:]}")
+        return "\n".join(parts)
