@@ -1,0 +1,303 @@
+"""Benchmark of the CANopen driver: sustained SYNC cycle rate, period jitter, feedback completeness,
+frames and bits per cycle and the ratio to the bus-limited rate at 1 Mbit/s. Driver and simulated
+rig in one process on python-can's virtual bus, with the driver node's ROS side running.
+
+500 Hz (the configured rate): the real `vsm_driver` LifecycleNode with `simulate:=true`,
+configured and activated, publishing RigState / joint_states at rig_state_rate and /diagnostics;
+a separate process plays the controller (ActuatorCommand at 100 Hz, a slow sine on all legs,
+and a RigState subscription), as vsm_controller does in operation.
+1 kHz: the driver refuses that configuration on a real bus (bus load above its limit, see
+bus_load_fraction_1khz), so the node cannot be configured; the cycle runs with the bus-load check
+off (the virtual bus has no bitrate) and the same ROS publishers, fed from the cycle by the node's
+message builders, run next to it.
+
+Figures (flat keys, merged into bench/results.json as driver.<key>):
+  cycle_hz, complete_fraction, period_err_us_{median,p99,max}, frames_per_cycle, bits_per_cycle,
+  bus_load_fraction, rate_vs_bus_limit (achieved rate / bus-limited rate at 1 Mbit/s, worst-case
+  stuffing), cpu_cores (process CPU / wall), ros_side (1 if the ROS side ran), the same with _1khz,
+  plus the context: timer_baseline_p99_us (a bare sleep/spin loop at the same period on this
+  machine, same run), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
+  the machine's CPU time during the run: this is a shared VM). Period error = |actual - ideal
+  SYNC send time|.
+"""
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+for pkg in ("vsm_control", "vsm_sim"):
+    path = str(ROOT / "ros2_ws" / "src" / pkg)
+    if path not in sys.path:
+        sys.path.insert(0, path)
+
+from vsm_control.canbus.busload import compute_bus_load      # noqa: E402
+from vsm_control.canbus.config import load_bus_config         # noqa: E402
+
+DURATION_500 = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS", "10"))
+DURATION_1K = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS_1KHZ", "5"))
+COMMAND_RATE = 100.0          # [Hz] the stand-in controller
+COMMAND_AMPLITUDE = 0.002     # [m]
+COMMAND_FREQUENCY = 0.5       # [Hz]
+_channels = itertools.count()
+
+logging.getLogger("canopen").setLevel(logging.WARNING)
+
+
+def _timer_baseline(period: float, seconds: float, margin: float) -> float:
+    """p99 period error [us] of a bare sleep-then-spin loop: the machine's own timing noise."""
+    errs = []
+    deadline = time.monotonic() + period
+    end = deadline + seconds
+    while deadline < end:
+        remaining = deadline - time.monotonic()
+        if remaining > margin:
+            time.sleep(remaining - margin)
+        while time.monotonic() < deadline:
+            pass
+        errs.append(abs(time.monotonic() - deadline))
+        deadline += period
+    return float(np.percentile(np.array(errs) * 1e6, 99))
+
+
+def _cpu_ticks() -> list[int]:
+    """Machine-wide /proc/stat cpu line: user nice system idle iowait irq softirq steal ..."""
+    with open("/proc/stat") as f:
+        return [int(v) for v in f.readline().split()[1:]]
+
+
+def _steal_fraction(before: list[int], after: list[int]) -> float:
+    """Share of the machine's CPU time the hypervisor gave to others (steal) between two samples."""
+    d = [b - a for a, b in zip(before, after)]
+    total = sum(d[:8])
+    return d[7] / total if total > 0 else float("nan")
+
+
+def _cpu_seconds() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
+    stats = cycle.timing_stats()
+    return {
+        f"cycle_hz{suffix}": stats["cycles"] / seconds,
+        f"complete_fraction{suffix}": stats["complete_fraction"],
+        f"period_err_us_median{suffix}": stats["period_err_us_median"],
+        f"period_err_us_p99{suffix}": stats["period_err_us_p99"],
+        f"period_err_us_max{suffix}": stats["period_err_us_max"],
+        f"cpu_cores{suffix}": cpu / seconds,
+        f"overruns{suffix}": cycle.overruns,
+    }
+
+
+CONTROLLER_PROCESS = r"""
+import math, sys, time
+import rclpy
+from vsm_interfaces.msg import ActuatorCommand, RigState
+q0 = [float(v) for v in sys.argv[1:4]]; seconds = float(sys.argv[4]); rate, amp, freq = map(float, sys.argv[5:8])
+rclpy.init()
+node = rclpy.create_node("bench_controller")
+pub = node.create_publisher(ActuatorCommand, "vsm/actuator_command", 1)
+received = []
+node.create_subscription(RigState, "vsm/rig_state", lambda m: received.append(m.cycle_counter), 10)
+t0 = time.monotonic()
+def tick():
+    t = time.monotonic() - t0
+    s = amp * math.sin(2 * math.pi * freq * t)
+    msg = ActuatorCommand()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.actuator_lengths = [q0[0] + s, q0[1] - s, q0[2] + 0.5 * s]
+    pub.publish(msg)
+node.create_timer(1.0 / rate, tick)
+print("ready", flush=True)
+while time.monotonic() - t0 < seconds:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(len(received), flush=True)
+"""
+
+
+def _start_controller_process(q0, seconds: float):
+    """The controller stand-in in its own process (as in operation: vsm_controller is a separate
+    node), so that the driver process carries only the driver's ROS side."""
+    import subprocess
+
+    args = [sys.executable, "-c", CONTROLLER_PROCESS, *(f"{v:.9f}" for v in q0), f"{seconds:.3f}",
+            str(COMMAND_RATE), str(COMMAND_AMPLITUDE), str(COMMAND_FREQUENCY)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
+    if proc.stdout.readline().strip() != "ready":
+        raise RuntimeError("bench controller process did not start")
+    return proc
+
+
+def _controller_messages(proc) -> int:
+    out, _ = proc.communicate(timeout=30)
+    lines = [line for line in out.split() if line.strip()]
+    return int(lines[-1]) if lines else 0
+
+
+def _run_500(cfg) -> dict:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from vsm_control.driver.node import DriverNode
+
+    channel = f"bench-driver-{os.getpid()}-{next(_channels)}"
+    rclpy.init()
+    node = DriverNode(parameter_overrides=[Parameter("simulate", value=True), Parameter("channel", value=channel)])
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    try:
+        node.trigger_configure()
+        if node.cycle is None:
+            raise RuntimeError("vsm_driver did not configure")
+        spin.start()
+        node.trigger_activate()
+        if node.cycle.state != "RUNNING":
+            raise RuntimeError(f"vsm_driver did not activate: {node.cycle.fault_reason}")
+        q0 = node.cycle.snapshot().measurement.actuator_positions.copy()
+        controller = _start_controller_process(q0, DURATION_500 + 3.0)
+        node.cycle.wait_cycles(500, 5.0)
+        node.cycle.record_timing = True
+        cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
+        node.cycle.wait_cycles(int(DURATION_500 / cfg.cycle_period), DURATION_500 * 3)
+        seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
+        node.cycle.record_timing = False
+        out = _figures(node.cycle, seconds, cpu, "")
+        out["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
+        out["ros_side"] = 1
+        out["rig_state_msgs_received"] = _controller_messages(controller)
+        out["commands_rejected"] = node._rejected
+        out["driver_state_after"] = node.cycle.state
+        out["fault_reason"] = node.cycle.fault_reason
+        node.trigger_deactivate()
+        return out
+    finally:
+        executor.shutdown()
+        if spin.is_alive():
+            spin.join(timeout=2.0)
+        node.safe_stop()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def _run_1khz(cfg) -> dict:
+    import can
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from vsm_control.canbus.network import RigBus
+    from vsm_control.driver.cycle import DriverCycle
+    from vsm_control.driver.node import build_diagnostics, build_joint_state, build_rig_state
+    from vsm_control.driver.safety import CommandRejected, load_safety_limits
+    from vsm_interfaces.msg import ActuatorCommand, RigState
+    from vsm_sim.devices import SimRig
+    from vsm_sim.quasistatic_rig import QuasiStaticRig
+
+    channel = f"bench-driver-1k-{os.getpid()}-{next(_channels)}"
+    fast = cfg.with_overrides(channel=channel, cycle_period=0.001)
+    limits = load_safety_limits()
+    sim = SimRig(fast, QuasiStaticRig(limits.params), bus=can.Bus(interface="virtual", channel=channel)).start()
+    bus = RigBus(fast, check_load=False)
+    rclpy.init()
+    node = rclpy.create_node("vsm_driver_1khz")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    cycle = None
+    try:
+        bus.open()
+        bus.configure(limits.vsm_position_limits, limits.load_position_limits)
+        bus.start_nodes()
+        cycle = DriverCycle(bus, limits)
+        cycle.start()
+        cycle.enable()
+        rig_pub = node.create_publisher(RigState, "vsm/rig_state", 10)
+        joint_pub = node.create_publisher(JointState, "/joint_states", 10)
+        diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+        def on_command(msg):
+            try:
+                cycle.command_actuators(list(msg.actuator_lengths), msg.velocity_limit)
+            except CommandRejected:
+                pass
+
+        def publish_state():
+            snap = cycle.snapshot()
+            now = node.get_clock().now().to_msg()
+            rig_pub.publish(build_rig_state(snap, now))
+            js = build_joint_state(snap, now)
+            if js is not None:
+                joint_pub.publish(js)
+
+        def publish_diag():
+            arr = DiagnosticArray()
+            arr.status = build_diagnostics(cycle.snapshot(), bus, limits)
+            diag_pub.publish(arr)
+
+        node.create_subscription(ActuatorCommand, "vsm/actuator_command", on_command, 1)
+        node.create_timer(1.0 / limits.rig_state_rate, publish_state)
+        node.create_timer(1.0 / limits.diagnostics_rate, publish_diag)
+        q0 = cycle.snapshot().measurement.actuator_positions.copy()
+        spin.start()
+        controller = _start_controller_process(q0, DURATION_1K + 3.0)
+        cycle.wait_cycles(1000, 5.0)
+        cycle.record_timing = True
+        cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
+        cycle.wait_cycles(int(DURATION_1K / fast.cycle_period), DURATION_1K * 3)
+        seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
+        out = _figures(cycle, seconds, cpu, "_1khz")
+        out["cpu_steal_fraction_1khz"] = _steal_fraction(ticks0, _cpu_ticks())
+        out["ros_side_1khz"] = 1
+        out["rig_state_msgs_received_1khz"] = _controller_messages(controller)
+        out["driver_state_after_1khz"] = cycle.state
+        return out
+    finally:
+        executor.shutdown()
+        if spin.is_alive():
+            spin.join(timeout=2.0)
+        if cycle is not None:
+            cycle.stop()
+        bus.close()
+        sim.stop()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def run() -> dict:
+    cfg = load_bus_config()
+    load = compute_bus_load(cfg)
+    load_1k = compute_bus_load(cfg, cycle_period=0.001)
+    out = {
+        "loadavg_1min": os.getloadavg()[0],
+        "frames_per_cycle": load.cyclic_frames,
+        "bits_per_cycle": load.cyclic_bits,
+        "bits_per_cycle_unstuffed": load.cyclic_bits_nominal,
+        "bus_load_fraction": load.load_fraction,
+        "worst_cycle_fraction": load.worst_cycle_fraction,
+        "bus_limited_rate_hz": load.max_cycle_rate,
+        "bus_load_fraction_1khz": load_1k.load_fraction,
+        "timer_baseline_p99_us": _timer_baseline(cfg.cycle_period, 2.0, cfg.sleep_margin),
+    }
+    out.update(_run_500(cfg))
+    out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
+    out["timer_baseline_p99_us_1khz"] = _timer_baseline(0.001, 2.0, cfg.sleep_margin)
+    out.update(_run_1khz(cfg))
+    out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
+    return out
+
+
+if __name__ == "__main__":
+    for key, value in run().items():
+        print(f"{key:36s} {value}")

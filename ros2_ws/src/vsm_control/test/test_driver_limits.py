@@ -1,0 +1,69 @@
+"""Measured-value limits enforced by the driver against the simulated rig: 500 N leg force,
+10 bar chamber pressure (spring model on the measured force), actuator position range. Each ends
+in FAULT with the reason, every drive quick-stopped and then switched off, nothing moving."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsm_control.canbus import cia402
+from vsm_control.driver.safety import CommandRejected, load_safety_limits
+
+from driver_harness import rig_and_driver
+
+POSITION_TOL = 1.5e-6   # [m]
+
+
+def _assert_safe_state(h):
+    """All drives quick-stopped and switched off, setpoints held, the rig not moving."""
+    h.wait_until(lambda: all(s in (cia402.SWITCH_ON_DISABLED, cia402.FAULT) for s in h.sim_states()),
+                 what="drives switched off")
+    assert not any(d.power_stage_following for d in h.rig.drives)
+    before = h.model.actuator_positions.copy()
+    h.wait_cycles(20)
+    assert np.max(np.abs(h.model.actuator_positions - before)) <= POSITION_TOL
+    valid = np.clip(h.measured().actuator_positions, h.limits.actuator_min, h.limits.actuator_max)
+    with pytest.raises(CommandRejected, match="FAULT"):
+        h.cycle.command_actuators(valid)
+
+
+def test_leg_force_limit_500_n():
+    with rig_and_driver() as h:
+        law = h.limits.params.spring.law
+        q0 = h.measured().actuator_positions.copy()
+        # Extending actuator 1 against the locked end-effector compresses spring 1 (q_f < 0, F > 0).
+        target = q0 + np.array([-law.deflection(550.0), 0.0, 0.0])
+        h.command_toward(target, lambda: h.cycle.state == "FAULT", "force fault")
+        reason = h.cycle.fault_reason
+        assert "leg 1 force" in reason and "exceeds the 500 N limit" in reason
+        # The fault fired on the first reading beyond 500 N: at most one cycle of motion beyond it.
+        f = h.measured().leg_forces[0]
+        assert 500.0 < f < 500.0 + 0.05 * h.cfg.cycle_period * 3 * abs(law.rate(law.deflection(500.0)))
+        _assert_safe_state(h)
+
+
+def test_chamber_pressure_limit_from_the_spring_model():
+    params = load_safety_limits().params.derive({"limits": {"max_chamber_pressure": 4.0e5}})
+    limits = load_safety_limits(params=params)
+    law = params.spring.law
+    q_lo, _ = law.deflection_for_pressure(4.0e5)          # chamber a at 4 bar
+    with rig_and_driver(limits=limits) as h:
+        q0 = h.measured().actuator_positions.copy()
+        target = q0 + np.array([0.0, -q_lo + 0.002, 0.0])
+        h.command_toward(target, lambda: h.cycle.state == "FAULT", "pressure fault")
+        reason = h.cycle.fault_reason
+        assert "leg 2 chamber pressure" in reason and "exceeds 4.0 bar" in reason
+        # Force stayed far below 500 N: it was the pressure limit, evaluated from the measured force.
+        f = h.measured().leg_forces[1]
+        assert law.force(q_lo) - 15.0 < f < 500.0
+        _assert_safe_state(h)
+
+
+def test_measured_actuator_position_outside_the_stroke_faults():
+    with rig_and_driver() as h:
+        q = h.measured().actuator_positions[2]
+        over = h.limits.actuator_max[2] + 2.0 * h.limits.vsm_position_margin - q
+        h.faults.encoder_offset("vsm_leg_3", over)     # the encoder now reads beyond the stroke
+        reason = h.wait_fault()
+        assert "leg 3 actuator position" in reason and "outside" in reason
+        _assert_safe_state(h)

@@ -1,0 +1,192 @@
+"""The `vsm_driver` LifecycleNode with its in-process simulated rig (simulate:=true): lifecycle
+transitions, RigState / joint_states / diagnostics content, commands through ROS, a refused bus
+configuration, and the recover service. Needs the built workspace (vsm_interfaces)."""
+from __future__ import annotations
+
+import itertools
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from vsm_control.canbus import cia402
+from vsm_control.driver.node import DriverNode
+from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
+from vsm_sim.faults import FaultInjector
+
+_ids = itertools.count()
+WAIT = 10.0
+
+
+class RosBench:
+    def __init__(self, **params):
+        rclpy.init()
+        overrides = [Parameter("simulate", value=True),
+                     Parameter("channel", value=f"vsm-node-test-{os.getpid()}-{next(_ids)}")]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.node = DriverNode(parameter_overrides=overrides)
+        self.probe = rclpy.create_node("driver_test_probe")
+        self.rig_states: list[RigState] = []
+        self.joints: list[JointState] = []
+        self.diags: list[DiagnosticArray] = []
+        self.probe.create_subscription(RigState, "vsm/rig_state", self.rig_states.append, 10)
+        self.probe.create_subscription(JointState, "/joint_states", self.joints.append, 10)
+        self.probe.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 10)
+        self.cmd = self.probe.create_publisher(ActuatorCommand, "vsm/actuator_command", 1)
+        self.load = self.probe.create_publisher(LoadCommand, "vsm/load_command", 1)
+        self.recover = self.probe.create_client(Trigger, "vsm/recover")
+        self.change_state = self.probe.create_client(ChangeState, "/vsm_driver/change_state")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def close(self):
+        state = self.node._state_machine.current_state[0]
+        if state == State.PRIMARY_STATE_ACTIVE:
+            self.transition(Transition.TRANSITION_DEACTIVATE)
+            state = State.PRIMARY_STATE_INACTIVE
+        if state == State.PRIMARY_STATE_INACTIVE:
+            self.transition(Transition.TRANSITION_CLEANUP)
+        self.executor.shutdown()
+        self.thread.join(timeout=2.0)
+        self.node.safe_stop()
+        self.probe.destroy_node()
+        self.node.destroy_node()
+        rclpy.shutdown()
+
+    def wait_until(self, cond, what: str, timeout: float = WAIT):
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            time.sleep(0.005)
+
+    def latest_state(self) -> RigState:
+        self.wait_until(lambda: self.rig_states, "RigState")
+        return self.rig_states[-1]
+
+    def command(self, lengths):
+        msg = ActuatorCommand()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.actuator_lengths = [float(v) for v in lengths]
+        self.cmd.publish(msg)
+
+    def transition(self, transition_id: int) -> bool:
+        """A lifecycle transition through the node's change_state service (as `ros2 lifecycle set`),
+        so that it runs in the executor like in operation."""
+        assert self.change_state.wait_for_service(timeout_sec=WAIT)
+        future = self.change_state.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+        self.wait_until(future.done, f"transition {transition_id}")
+        return future.result().success
+
+    def configure(self) -> bool:
+        return self.transition(Transition.TRANSITION_CONFIGURE)
+
+    def activate(self) -> bool:
+        return self.transition(Transition.TRANSITION_ACTIVATE)
+
+    def call_recover(self) -> Trigger.Response:
+        assert self.recover.wait_for_service(timeout_sec=WAIT)
+        future = self.recover.call_async(Trigger.Request())
+        self.wait_until(future.done, "recover response")
+        return future.result()
+
+
+@pytest.fixture
+def ros():
+    bench = RosBench()
+    try:
+        yield bench
+    finally:
+        bench.close()
+
+
+def test_lifecycle_rig_state_and_commands(ros):
+    node = ros.node
+    assert ros.configure()
+    assert node._state_machine.current_state[0] == State.PRIMARY_STATE_INACTIVE
+    # Configured: the bus is up, nothing enabled, no state published by inactive lifecycle publishers.
+    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in node.sim.drives)
+    assert ros.activate()
+    assert node._state_machine.current_state[0] == State.PRIMARY_STATE_ACTIVE
+    assert all(d.state == cia402.OPERATION_ENABLED for d in node.sim.drives)
+    ros.latest_state()
+    ros.wait_until(lambda: ros.rig_states[-1].enabled and len(ros.rig_states[-1].drives) == 5, "enabled state")
+    state = ros.rig_states[-1]
+    assert [d.name for d in state.drives] == ["vsm_leg_1", "vsm_leg_2", "vsm_leg_3", "load_leg_1", "load_leg_2"]
+    assert all(d.state == 5 for d in state.drives)                    # DriveState.STATE_OPERATION_ENABLED
+    q0 = np.array(state.actuator_positions)
+    target = q0 + np.array([0.0, 0.0, 0.003])
+    deadline = time.monotonic() + WAIT
+    while abs(ros.rig_states[-1].actuator_positions[2] - target[2]) > 2e-6:
+        assert time.monotonic() < deadline, "target not reached through ROS"
+        ros.command(target)
+        time.sleep(0.02)
+    state = ros.rig_states[-1]
+    # RigState carries the spring model's view of the measured forces (eq. 3.15-3.17).
+    law = node.limits.params.spring.law
+    assert state.leg_forces[2] > 0.0                                   # extended actuator 3 compresses spring 3
+    assert state.spring_deflections[2] == pytest.approx(law.deflection(state.leg_forces[2]), abs=1e-12)
+    assert state.chamber_pressures_max[2] == pytest.approx(max(law.pressures(state.spring_deflections[2])))
+    ros.wait_until(lambda: ros.joints, "joint_states")
+    js = ros.joints[-1]
+    assert js.name == ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]
+    assert js.position[4] == pytest.approx(state.actuator_positions[2], abs=1e-5)
+    ros.wait_until(lambda: ros.diags, "diagnostics")
+    names = [s.name for s in ros.diags[-1].status]
+    assert "vsm_driver: bus" in names and "vsm_driver: sensor_module" in names and len(names) == 7
+    assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in node.sim.drives)
+    assert ros.transition(Transition.TRANSITION_CLEANUP)
+    assert node.bus is None and node._state_machine.current_state[0] == State.PRIMARY_STATE_UNCONFIGURED
+
+
+def test_bad_command_through_ros_is_rejected_and_counted(ros):
+    assert ros.configure() and ros.activate()
+    before = ros.node.sim.model.actuator_positions.copy()
+    ros.command([0.3, float("nan"), 0.3])
+    ros.wait_until(lambda: ros.node._rejected >= 1, "rejection")
+    assert "non-finite" in ros.node._last_reject
+    stale = ActuatorCommand()                                    # header stamp never set
+    stale.actuator_lengths = [0.3, 0.3, 0.3]
+    ros.cmd.publish(stale)
+    ros.wait_until(lambda: ros.node._rejected >= 2, "second rejection")
+    assert "header.stamp not set" in ros.node._last_reject
+    assert np.max(np.abs(ros.node.sim.model.actuator_positions - before)) <= 1.5e-6
+
+
+def test_fault_is_reported_everywhere_and_recover_service_clears_it(ros):
+    assert ros.configure() and ros.activate()
+    faults = FaultInjector(ros.node.sim, seed=2)
+    faults.drive_fault("load_leg_2", emcy_code=0x7121)            # motor blocked
+    ros.wait_until(lambda: ros.rig_states and ros.rig_states[-1].bus_state == RigState.BUS_FAULT, "BUS_FAULT")
+    state = ros.rig_states[-1]
+    assert "load_leg_2" in state.fault_reason and not state.enabled
+    ros.wait_until(lambda: ros.diags and ros.diags[-1].status[0].level == DiagnosticStatus.ERROR, "diag ERROR")
+    assert "load_leg_2" in ros.diags[-1].status[0].message
+    response = ros.call_recover()
+    assert response.success, response.message
+    ros.wait_until(lambda: ros.rig_states[-1].enabled and ros.rig_states[-1].bus_state != RigState.BUS_FAULT,
+                   "re-enabled")
+    faults.close()
+
+
+def test_overloaded_bus_configuration_is_refused():
+    bench = RosBench(bitrate=500_000)                 # the same cycle at 500 kbit/s does not fit
+    try:
+        assert not bench.configure()
+        assert bench.node._state_machine.current_state[0] == State.PRIMARY_STATE_UNCONFIGURED
+        assert bench.node.bus is None
+    finally:
+        bench.close()

@@ -1,0 +1,404 @@
+"""Loading and validating the rig's CANopen bus configuration (config/can_bus.yaml).
+
+Everything the driver and the simulated devices need to agree on lives in that file: bitrate,
+SYNC period, node IDs, PDO mappings, SI <-> device scaling, heartbeat timing. This module turns it
+into frozen dataclasses and rejects inconsistent files with a clear error (duplicate node IDs or
+COB-IDs, PDOs longer than the 8 bytes of a classic CAN frame, missing EDS files, ...).
+
+Units: seconds, bit/s, and SI per device count for the scaling entries.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import canopen
+import yaml
+from canopen.objectdictionary import ObjectDictionary
+
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+#: Roles a device can have on the rig bus.
+ROLE_VSM_DRIVE = "vsm_drive"
+ROLE_LOAD_DRIVE = "load_drive"
+ROLE_MEASURING_MODULE = "measuring_module"
+ROLES = (ROLE_VSM_DRIVE, ROLE_LOAD_DRIVE, ROLE_MEASURING_MODULE)
+
+#: Sensor channel quantities of the measuring module.
+QUANTITIES = ("vsm_leg_force", "load_leg_force", "pitch", "roll")
+
+#: A classic CAN frame carries at most 8 data bytes (64 bits of PDO mapping).
+CLASSIC_CAN_MAX_BITS = 64
+#: Standard 11-bit identifiers.
+MAX_STANDARD_COB_ID = 0x7FF
+
+CONFIG_FILE = "can_bus.yaml"
+
+
+class BusConfigError(ValueError):
+    """The bus configuration file is inconsistent or incomplete."""
+
+
+@dataclass(frozen=True)
+class PdoEntry:
+    index: int
+    subindex: int
+    bits: int
+
+
+@dataclass(frozen=True)
+class PdoConfig:
+    """One PDO as the driver configures it into the device (0x14xx/0x16xx or 0x18xx/0x1Axx)."""
+
+    direction: str            # "rpdo" (driver -> device) or "tpdo" (device -> driver)
+    number: int               # 1..4 (predefined connection set)
+    cob_id: int
+    trans_type: int           # 1..240 synchronous (every n-th SYNC), 254/255 event-driven
+    entries: tuple[PdoEntry, ...]
+    event: bool = False       # event-driven PDO, sent only on change
+
+    @property
+    def bits(self) -> int:
+        return sum(e.bits for e in self.entries)
+
+    @property
+    def dlc(self) -> int:
+        return (self.bits + 7) // 8
+
+    @property
+    def synchronous(self) -> bool:
+        return 1 <= self.trans_type <= 240
+
+    def maps(self, index: int, subindex: int = 0) -> bool:
+        return any(e.index == index and e.subindex == subindex for e in self.entries)
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """One analogue input of the measuring module (CiA 404 0x7130 sub `subindex`)."""
+
+    subindex: int
+    name: str
+    quantity: str
+    decimal_digits: int
+    leg: int | None = None
+
+    @property
+    def si_per_count(self) -> float:
+        return 10.0 ** (-self.decimal_digits)
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    name: str
+    role: str
+    node_id: int
+    eds: Path
+    pdo_profile: str
+    rpdos: tuple[PdoConfig, ...]
+    tpdos: tuple[PdoConfig, ...]
+    vendor_id: int
+    product_code: int
+    modes_of_operation: int | None = None
+    leg: int | None = None
+    position_scale: float | None = None     # [m/count]
+    rated_force: float | None = None        # [N], 1000 per mille of the torque objects
+    channels: tuple[ChannelConfig, ...] = ()
+
+    @property
+    def is_drive(self) -> bool:
+        return self.role in (ROLE_VSM_DRIVE, ROLE_LOAD_DRIVE)
+
+    @property
+    def force_scale(self) -> float | None:
+        """[N/count] of the torque objects 0x6071/0x6077 (per mille of the rated force)."""
+        return None if self.rated_force is None else self.rated_force / 1000.0
+
+    def pdo(self, direction: str, number: int) -> PdoConfig:
+        for p in self.rpdos if direction == "rpdo" else self.tpdos:
+            if p.number == number:
+                return p
+        raise KeyError(f"{self.name}: no {direction} {number}")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    interface: str
+    channel: str
+    bitrate: int
+    cycle_period: float
+    sync_cob_id: int
+    max_load_fraction: float
+    heartbeat_period: float
+    heartbeat_timeout: float
+    first_heartbeat_timeout: float
+    sdo_timeout: float
+    feedback_missed_cycles: int
+    stall_grace: float
+    state_change_timeout: float
+    quick_stop_hold: float
+    sleep_margin: float
+    spin_yield: bool
+    timer_slack_ns: int
+    sched_fifo_priority: int
+    gil_switch_interval: float
+    gc_freeze: bool
+    complete_window: int
+    error_frames_fault: int
+    error_window: float
+    devices: tuple[DeviceConfig, ...]
+    source: Path | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    # ---- lookups --------------------------------------------------------------------------
+    def by_role(self, role: str) -> tuple[DeviceConfig, ...]:
+        found = [d for d in self.devices if d.role == role]
+        return tuple(sorted(found, key=lambda d: (d.leg if d.leg is not None else 0, d.node_id)))
+
+    @property
+    def vsm_drives(self) -> tuple[DeviceConfig, ...]:
+        return self.by_role(ROLE_VSM_DRIVE)
+
+    @property
+    def load_drives(self) -> tuple[DeviceConfig, ...]:
+        return self.by_role(ROLE_LOAD_DRIVE)
+
+    @property
+    def drives(self) -> tuple[DeviceConfig, ...]:
+        """The 3 VSM drives, then the 2 load-unit drives (the order of RigState.drives)."""
+        return self.vsm_drives + self.load_drives
+
+    @property
+    def measuring_module(self) -> DeviceConfig:
+        modules = self.by_role(ROLE_MEASURING_MODULE)
+        if len(modules) != 1:
+            raise BusConfigError(f"expected exactly one measuring module, found {len(modules)}")
+        return modules[0]
+
+    def device(self, name: str) -> DeviceConfig:
+        for d in self.devices:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    def with_overrides(self, **changes: Any) -> "BusConfig":
+        """A copy with some top-level fields replaced (e.g. interface/channel/bitrate parameters),
+        validated again."""
+        from dataclasses import replace
+
+        cfg = replace(self, **changes)
+        _validate_bus(cfg)
+        return cfg
+
+
+def default_config_path() -> Path:
+    """config/can_bus.yaml as resolved by the model library's config lookup."""
+    from vsm_control.model.params import config_path
+
+    return Path(config_path(CONFIG_FILE))
+
+
+def load_bus_config(path: str | Path | None = None) -> BusConfig:
+    """Read and validate config/can_bus.yaml (or `path`). EDS paths are relative to the file."""
+    path = Path(path) if path is not None else default_config_path()
+    try:
+        raw = yaml.load(path.read_text(), Loader=_YAML_LOADER)
+    except OSError as exc:
+        raise BusConfigError(f"cannot read bus configuration {path}: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise BusConfigError(f"{path}: top level must be a mapping")
+    return parse_bus_config(raw, base_dir=path.parent, source=path)
+
+
+@functools.lru_cache(maxsize=None)
+def object_dictionary(eds: Path, node_id: int) -> ObjectDictionary:
+    """The object dictionary of `eds` for `node_id` ($NODEID resolved), parsed once per process.
+    canopen's nodes only read their object dictionary (values live in the node or the device),
+    so one instance serves every node object with this EDS and id."""
+    return canopen.import_od(str(eds), node_id)
+
+
+def _require(mapping: Mapping[str, Any], key: str, where: str) -> Any:
+    if not isinstance(mapping, Mapping) or key not in mapping:
+        raise BusConfigError(f"{where}: missing '{key}'")
+    return mapping[key]
+
+
+def _positive(value: Any, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise BusConfigError(f"{where}: expected a number, got {value!r}") from exc
+    if not math.isfinite(v) or v <= 0.0:
+        raise BusConfigError(f"{where}: must be finite and > 0, got {value!r}")
+    return v
+
+
+def _parse_pdos(raw_list: Any, direction: str, node_id: int, where: str) -> tuple[PdoConfig, ...]:
+    pdos = []
+    for i, raw in enumerate(raw_list or []):
+        w = f"{where}.{direction}[{i}]"
+        number = int(_require(raw, "number", w))
+        if not 1 <= number <= 4:
+            raise BusConfigError(f"{w}: PDO number must be 1..4, got {number}")
+        entries = []
+        for e in _require(raw, "map", w):
+            if len(e) != 3:
+                raise BusConfigError(f"{w}: map entries are [index, subindex, bits], got {e!r}")
+            index, subindex, bits = (int(x) for x in e)
+            if bits not in (8, 16, 32):
+                raise BusConfigError(f"{w}: only byte-aligned 8/16/32-bit entries are supported, got {bits}")
+            entries.append(PdoEntry(index, subindex, bits))
+        trans_type = int(_require(raw, "trans_type", w))
+        if not (1 <= trans_type <= 240 or trans_type in (254, 255)):
+            raise BusConfigError(f"{w}: transmission type {trans_type} not supported (1..240, 254, 255)")
+        pdo = PdoConfig(direction=direction, number=number,
+                        cob_id=int(_require(raw, "cob_base", w)) + node_id,
+                        trans_type=trans_type, entries=tuple(entries),
+                        event=bool(raw.get("event", False)))
+        if pdo.bits > CLASSIC_CAN_MAX_BITS:
+            raise BusConfigError(f"{w}: {pdo.bits} bits mapped, a classic CAN PDO carries at most "
+                                 f"{CLASSIC_CAN_MAX_BITS}")
+        if pdo.event == pdo.synchronous:
+            raise BusConfigError(f"{w}: event: true needs trans_type 254/255 and vice versa")
+        pdos.append(pdo)
+    numbers = [p.number for p in pdos]
+    if len(set(numbers)) != len(numbers):
+        raise BusConfigError(f"{where}: duplicate {direction} numbers {numbers}")
+    return tuple(pdos)
+
+
+def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None = None) -> BusConfig:
+    """Build a BusConfig from the parsed YAML mapping (see config/can_bus.yaml for the schema)."""
+    bus = _require(raw, "bus", "can_bus")
+    hb = _require(raw, "heartbeat", "can_bus")
+    sdo = _require(raw, "sdo", "can_bus")
+    cyc = _require(raw, "cycle", "can_bus")
+    profiles = _require(raw, "pdo_profiles", "can_bus")
+    devices = []
+    for i, d in enumerate(_require(raw, "devices", "can_bus")):
+        where = f"devices[{i}]"
+        name = str(_require(d, "name", where))
+        where = f"device {name}"
+        role = str(_require(d, "role", where))
+        if role not in ROLES:
+            raise BusConfigError(f"{where}: unknown role {role!r} (one of {ROLES})")
+        node_id = int(_require(d, "node_id", where))
+        if not 1 <= node_id <= 127:
+            raise BusConfigError(f"{where}: node id must be 1..127, got {node_id}")
+        eds = (base_dir / str(_require(d, "eds", where))).resolve()
+        if not eds.is_file():
+            raise BusConfigError(f"{where}: EDS file {eds} not found")
+        profile_name = str(_require(d, "pdo", where))
+        profile = profiles.get(profile_name) if isinstance(profiles, Mapping) else None
+        if profile is None:
+            raise BusConfigError(f"{where}: unknown pdo profile {profile_name!r}")
+        identity = _require(d, "identity", where)
+        scaling = d.get("scaling", {}) or {}
+        channels = tuple(
+            ChannelConfig(subindex=int(_require(c, "subindex", where)), name=str(_require(c, "name", where)),
+                          quantity=str(_require(c, "quantity", where)),
+                          decimal_digits=int(_require(c, "decimal_digits", where)),
+                          leg=None if c.get("leg") is None else int(c["leg"]))
+            for c in d.get("channels", []) or [])
+        for c in channels:
+            if c.quantity not in QUANTITIES:
+                raise BusConfigError(f"{where}: channel {c.name}: unknown quantity {c.quantity!r}")
+        dev = DeviceConfig(
+            name=name, role=role, node_id=node_id, eds=eds, pdo_profile=profile_name,
+            rpdos=_parse_pdos(profile.get("rpdo"), "rpdo", node_id, where),
+            tpdos=_parse_pdos(profile.get("tpdo"), "tpdo", node_id, where),
+            vendor_id=int(_require(identity, "vendor_id", where)),
+            product_code=int(_require(identity, "product_code", where)),
+            modes_of_operation=(None if profile.get("modes_of_operation") is None
+                                else int(profile["modes_of_operation"])),
+            leg=None if d.get("leg") is None else int(d["leg"]),
+            position_scale=(None if scaling.get("position") is None
+                            else _positive(scaling["position"], f"{where}.scaling.position")),
+            rated_force=(None if scaling.get("rated_force") is None
+                         else _positive(scaling["rated_force"], f"{where}.scaling.rated_force")),
+            channels=channels,
+        )
+        devices.append(dev)
+    cfg = BusConfig(
+        interface=str(_require(bus, "interface", "bus")),
+        channel=str(_require(bus, "channel", "bus")),
+        bitrate=int(_positive(_require(bus, "bitrate", "bus"), "bus.bitrate")),
+        cycle_period=_positive(_require(bus, "cycle_period", "bus"), "bus.cycle_period"),
+        sync_cob_id=int(_require(bus, "sync_cob_id", "bus")),
+        max_load_fraction=_positive(_require(bus, "max_load_fraction", "bus"), "bus.max_load_fraction"),
+        heartbeat_period=_positive(_require(hb, "producer_period", "heartbeat"), "heartbeat.producer_period"),
+        heartbeat_timeout=_positive(_require(hb, "consumer_timeout", "heartbeat"), "heartbeat.consumer_timeout"),
+        first_heartbeat_timeout=_positive(_require(hb, "first_heartbeat_timeout", "heartbeat"),
+                                          "heartbeat.first_heartbeat_timeout"),
+        sdo_timeout=_positive(_require(sdo, "response_timeout", "sdo"), "sdo.response_timeout"),
+        feedback_missed_cycles=int(_positive(_require(cyc, "feedback_missed_cycles", "cycle"),
+                                             "cycle.feedback_missed_cycles")),
+        stall_grace=_positive(_require(cyc, "stall_grace", "cycle"), "cycle.stall_grace"),
+        state_change_timeout=_positive(_require(cyc, "state_change_timeout", "cycle"), "cycle.state_change_timeout"),
+        quick_stop_hold=_positive(_require(cyc, "quick_stop_hold", "cycle"), "cycle.quick_stop_hold"),
+        sleep_margin=float(_require(cyc, "sleep_margin", "cycle")),
+        spin_yield=bool(cyc.get("spin_yield", False)),
+        timer_slack_ns=int(_require(cyc, "timer_slack_ns", "cycle")),
+        sched_fifo_priority=int(_require(cyc, "sched_fifo_priority", "cycle")),
+        gil_switch_interval=_positive(_require(cyc, "gil_switch_interval", "cycle"), "cycle.gil_switch_interval"),
+        gc_freeze=bool(cyc.get("gc_freeze", False)),
+        complete_window=int(_positive(_require(cyc, "complete_window", "cycle"), "cycle.complete_window")),
+        error_frames_fault=int(_positive(_require(cyc, "error_frames_fault", "cycle"), "cycle.error_frames_fault")),
+        error_window=_positive(_require(cyc, "error_window", "cycle"), "cycle.error_window"),
+        devices=tuple(devices),
+        source=source,
+    )
+    _validate_bus(cfg)
+    return cfg
+
+
+def _validate_bus(cfg: BusConfig) -> None:
+    ids = [d.node_id for d in cfg.devices]
+    if len(set(ids)) != len(ids):
+        raise BusConfigError(f"duplicate node ids {sorted(ids)}")
+    names = [d.name for d in cfg.devices]
+    if len(set(names)) != len(names):
+        raise BusConfigError(f"duplicate device names {names}")
+    cob_ids = {cfg.sync_cob_id: "SYNC"}
+    for d in cfg.devices:
+        services = [(0x80 + d.node_id, "EMCY"), (0x580 + d.node_id, "SDO tx"), (0x600 + d.node_id, "SDO rx"),
+                    (0x700 + d.node_id, "heartbeat")]
+        services += [(p.cob_id, f"{p.direction}{p.number}") for p in d.rpdos + d.tpdos]
+        for cob, what in services:
+            if not 0 < cob <= MAX_STANDARD_COB_ID:
+                raise BusConfigError(f"{d.name}: COB-ID 0x{cob:X} ({what}) outside the 11-bit range")
+            if cob in cob_ids:
+                raise BusConfigError(f"{d.name}: COB-ID 0x{cob:X} ({what}) already used by {cob_ids[cob]}")
+            cob_ids[cob] = f"{d.name} {what}"
+        if d.is_drive:
+            if d.position_scale is None:
+                raise BusConfigError(f"{d.name}: drives need scaling.position [m/count]")
+            if d.modes_of_operation is None:
+                raise BusConfigError(f"{d.name}: drive profile needs modes_of_operation")
+        if d.role == ROLE_LOAD_DRIVE and d.rated_force is None:
+            raise BusConfigError(f"{d.name}: load drives need scaling.rated_force [N]")
+        if d.role == ROLE_MEASURING_MODULE:
+            subs = [c.subindex for c in d.channels]
+            if len(set(subs)) != len(subs) or not subs:
+                raise BusConfigError(f"{d.name}: channel subindices must be unique and non-empty")
+    if len(cfg.vsm_drives) != 3:
+        raise BusConfigError(f"the rig has 3 VSM drives, configuration lists {len(cfg.vsm_drives)}")
+    if sorted(d.leg for d in cfg.vsm_drives) != [0, 1, 2]:
+        raise BusConfigError("VSM drives must cover legs 0, 1, 2")
+    if len(cfg.load_drives) not in (0, 2):
+        raise BusConfigError(f"the load unit has 2 drives (or none configured), got {len(cfg.load_drives)}")
+    if cfg.load_drives and sorted(d.leg for d in cfg.load_drives) != [0, 1]:
+        raise BusConfigError("load drives must cover legs 0, 1")
+    module = cfg.measuring_module
+    quantities = [c.quantity for c in module.channels]
+    for q, n in (("vsm_leg_force", 3), ("pitch", 1), ("roll", 1)):
+        if quantities.count(q) != n:
+            raise BusConfigError(f"{module.name}: expected {n} channel(s) of {q}, found {quantities.count(q)}")
+    if cfg.heartbeat_timeout <= cfg.heartbeat_period:
+        raise BusConfigError("heartbeat.consumer_timeout must exceed the producer period")
+    if not 0.0 <= cfg.sleep_margin < cfg.cycle_period:
+        raise BusConfigError("cycle.sleep_margin must be in [0, cycle_period)")

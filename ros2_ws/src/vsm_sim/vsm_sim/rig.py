@@ -1,0 +1,115 @@
+"""The simulated rig as its own process (`vsm_sim rig`): the simulated CANopen devices plus a rig
+model on a python-can interface, so that a test can kill it like a pulled cable.
+
+    ros2 run vsm_sim rig --interface virtual --channel vsm_rig            # in-process bus only
+    ros2 run vsm_sim rig --interface socketcan --channel vcan0            # kernel virtual CAN
+    ros2 run vsm_sim rig --serve 127.0.0.1:54701                          # hosts a python-can-remote
+        # websocket bridge; the driver connects with interface=remote channel=ws://127.0.0.1:54701/
+    ros2 run vsm_sim rig --serve 127.0.0.1:54701 --ros                    # + ROS fault injection
+        # (node vsm_sim_rig, service vsm_sim/inject_fault: the integration tests' backend)
+    ros2 run vsm_sim rig --interface remote --channel ws://127.0.0.1:54701/   # joins an external bridge
+        # (python -m can_remote -i virtual -c vsm_rig -H 127.0.0.1 -p 54701)
+
+Prints one line `vsm_sim rig ready ...` on stdout once the devices have booted, then runs until
+SIGINT/SIGTERM (clean power-off: heartbeats stop, bus closed). The model is the quasi-static rig
+(default) or the dynamic one (`--model dynamic`, vsm_sim.physics); `--sensor-noise` adds the sensor
+models of config/sim.yaml.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+import can
+
+from vsm_control.canbus.config import load_bus_config
+from vsm_control.model.params import load_params
+
+from .devices import SimRig
+
+SERVED_CHANNEL = "vsm_rig_remote"
+
+
+def build_model(name: str, params=None):
+    params = load_params() if params is None else params
+    if name == "dynamic":
+        from .physics import DynamicRig
+        return DynamicRig(params=params)
+    if name == "quasistatic":
+        from .quasistatic_rig import QuasiStaticRig
+        return QuasiStaticRig(params)
+    raise ValueError(f"unknown rig model {name!r} (quasistatic | dynamic)")
+
+
+def start_remote_server(host: str, port: int, channel: str):
+    """A python-can-remote websocket bridge in this process, serving the virtual channel `channel`."""
+    from can_remote import RemoteServer
+
+    server = RemoteServer(host=host, port=port, interface="virtual", channel=channel)
+    thread = threading.Thread(target=server.serve_forever, name="can-remote-server", daemon=True)
+    thread.start()
+    return server
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog="vsm_sim rig", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--interface", default=None, help="python-can interface (default: config/can_bus.yaml)")
+    ap.add_argument("--channel", default=None, help="channel (default: config/can_bus.yaml)")
+    ap.add_argument("--bitrate", type=int, default=None)
+    ap.add_argument("--bus-config", default=None, help="bus YAML (default: config/can_bus.yaml)")
+    ap.add_argument("--model", default="quasistatic", choices=("quasistatic", "dynamic"))
+    ap.add_argument("--sensor-noise", action="store_true", help="sensor models of config/sim.yaml")
+    ap.add_argument("--serve", default=None, metavar="HOST:PORT",
+                    help="host a python-can-remote bridge (e.g. 127.0.0.1:54701) and join it in-process")
+    ap.add_argument("--ros", action="store_true",
+                    help="also start the ROS node vsm_sim_rig with the fault-injection service (tests)")
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    cfg = load_bus_config(args.bus_config)
+    server = None
+    if args.serve:
+        host, _, port = args.serve.rpartition(":")
+        server = start_remote_server(host or "127.0.0.1", int(port), SERVED_CHANNEL)
+        cfg = cfg.with_overrides(interface="virtual", channel=SERVED_CHANNEL)
+        where = f"remote ws://{host or '127.0.0.1'}:{int(port)}/"
+    else:
+        overrides = {k: v for k, v in (("interface", args.interface), ("channel", args.channel),
+                                       ("bitrate", args.bitrate)) if v}
+        cfg = cfg.with_overrides(**overrides) if overrides else cfg
+        where = f"{cfg.interface} {cfg.channel}"
+    sensors = None
+    if args.sensor_noise:
+        from .sensors import RigSensors
+        sensors = RigSensors.from_file()
+    model = build_model(args.model)
+    rig = SimRig(cfg, model, bus=can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate),
+                 sensors=sensors)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rig.start()
+    ros_node = None
+    if args.ros:
+        from .rig_ros import start_ros_side
+        ros_node, _ = start_ros_side(rig)
+    nodes = ",".join(str(d.node_id) for d in rig.devices)
+    print(f"vsm_sim rig ready on {where} (nodes {nodes}, model {args.model})", flush=True)
+    try:
+        stop.wait()
+    finally:
+        if ros_node is not None:
+            from .rig_ros import stop_ros_side
+            stop_ros_side(ros_node)
+        rig.stop()
+        if server is not None:
+            server.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
