@@ -4,7 +4,7 @@
                   dynamic rig model behind simulated CANopen devices, hosting a python-can-remote
                   websocket bridge on loopback; its ROS side only injects faults.
   driver process  `vsm_control driver` with interface=remote on that bridge (the same code path as
-                  socketcan on the rig: only the interface differs).
+                  socketcan on the rig: only the interface differs), at a 4 ms cycle (see below).
   controller      `vsm_control controller`.
 The test process is a fourth ROS participant: it publishes setpoints and load commands, watches
 RigState / ControllerState / ActuatorCommand and calls the lifecycle, recover and fault services.
@@ -31,6 +31,9 @@ from vsm_interfaces.srv import InjectFault
 QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
 SERVICE_TIMEOUT = 20.0      # [s]
+# The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
+# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz.
+BRIDGE_CYCLE_PERIOD = 0.004  # [s]
 
 
 def free_port() -> int:
@@ -64,7 +67,8 @@ class RigSystem(Node):
 
     def _driver_process(self) -> ManagedProcess:
         return driver_process(self.log_dir, "driver_sim.yaml", [
-            "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{self.port}/"])
+            "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{self.port}/",
+            "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
 
     def _on_rig_state(self, msg: RigState) -> None:
         self.rig_state = msg
@@ -124,10 +128,12 @@ class RigSystem(Node):
         self.setpoint_pub.publish(sp)
 
     def send_load_torque(self, torque) -> None:
-        """The control unit applies `torque` ON the end-effector [Nm] (the legs then carry -torque)."""
+        """The control unit applies `torque` ON the end-effector [Nm] (the legs then carry -torque).
+        Zero torque leaves the ankle free; LoadCommand.MODE_OFF would hold the control unit's legs
+        in position, and with them the end-effector."""
         load = LoadCommand()
         load.header.stamp = self.get_clock().now().to_msg()
-        load.mode = LoadCommand.MODE_TORQUE if any(torque) else LoadCommand.MODE_OFF
+        load.mode = LoadCommand.MODE_TORQUE
         load.torque = [float(t) for t in torque]
         self.load_pub.publish(load)
 

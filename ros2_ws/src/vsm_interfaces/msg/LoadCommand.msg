@@ -1,7 +1,7 @@
 # What the testbed's control unit (the rigid 2-leg load mechanism under the end-effector) applies.
 
-uint8 MODE_OFF = 0                 # load drives hold their current position
-uint8 MODE_TORQUE = 1              # apply torque `torque` on the end-effector; the driver maps it to the 2 leg forces
+uint8 MODE_OFF = 0                 # load drives hold their current position (and with them the end-effector)
+uint8 MODE_TORQUE = 1              # apply torque `torque` on the end-effector (zero: the ankle moves freely); mapped to the 2 leg forces
 uint8 MODE_LEG_POSITION = 2        # drive the 2 load legs to `leg_targets` [m]
 uint8 MODE_LEG_FORCE = 3           # apply leg forces `leg_targets` [N] (positive = leg pushes)
 

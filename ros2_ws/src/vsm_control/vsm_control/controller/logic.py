@@ -91,6 +91,9 @@ class ControllerConfig:
     rig_state_timeout: float = 0.5        # [s] hold-pose needs a RigState younger than this
     load_filter_gain: float = 0.2         # per step, first-order filter of the hold-pose load estimate
     stiffness_weights: tuple[float, float] | None = None  # weighted_fit (w_b, w_g) [(rad/Nm)^2]; None: 1/t^2
+    # The controller plans within this fraction of the leg-force and chamber-pressure limits, so
+    # that transients and sensor noise stay clear of the driver's hard limits.
+    limit_margin: float = 0.9
 
 
 @dataclass
@@ -111,8 +114,12 @@ class StiffnessController:
             raise ValueError(f"objective: must be one of {CONFIG_OBJECTIVES}, got {config.objective!r}")
         if config.no_target_objective not in ("min_energy", "min_force"):
             raise ValueError(f"no_target_objective: must be min_energy or min_force, got {config.no_target_objective!r}")
+        if not 0.0 < config.limit_margin <= 1.0:
+            raise ValueError(f"limit_margin: must be in (0, 1], got {config.limit_margin!r}")
         self.params = params
         self.config = config
+        self.limits = replace(params.limits, max_leg_force=config.limit_margin * params.limits.max_leg_force,
+                              max_chamber_pressure=config.limit_margin * params.limits.max_chamber_pressure)
         self.setpoint: Setpoint | None = None
         self.rig: RigMeasurement | None = None
         self._ramp_pose: np.ndarray | None = None
@@ -147,7 +154,7 @@ class StiffnessController:
             pitch_stiffness=setpoint.pitch_stiffness if objective in ("pitch_stiffness", "weighted_fit") else None,
             roll_stiffness=setpoint.roll_stiffness if objective in ("roll_stiffness", "weighted_fit") else None,
             weights=self.config.stiffness_weights if objective == "weighted_fit" else None,
-            warm_start=warm_start)
+            warm_start=warm_start, limits=self.limits)
 
     def validate(self, setpoint: Setpoint):
         """(status, reason, solution at the final pose) for a candidate setpoint."""
@@ -170,7 +177,7 @@ class StiffnessController:
         if setpoint.mode == MODE_HOLD_POSE:
             load = self._load_estimate
         try:
-            solution = self.solve(setpoint.pose, load, setpoint, warm_start=self._warm)
+            solution = self.solve(setpoint.pose, load, setpoint, warm_start=self._reference())
         except ValueError as err:
             return STATUS_INVALID_SETPOINT, str(err), None
         if not solution.success:
@@ -200,6 +207,17 @@ class StiffnessController:
             return False
         now = time.monotonic() if now is None else now
         return now - self.rig.stamp <= self.config.rig_state_timeout
+
+    def _reference(self):
+        """Warm start of the next solve: the previous solution, else the preload the rig has now
+        (s = n·τ along the kernel direction n), so the first solve picks the stiffness branch
+        nearest to the present state instead of flipping the preload's sign."""
+        if self._warm is not None:
+            return self._warm
+        if self._rig_fresh():
+            normal = kinematics.kernel_direction(self.params, self.rig.pose)
+            return float(np.dot(normal, self.rig.leg_forces))
+        return None
 
     def measured_external_torque(self) -> np.ndarray:
         """f = J†ᵀ(x_meas) τ_meas [Nm] (eq. 3.12): the load torque the legs carry at the measured pose."""
@@ -239,7 +257,7 @@ class StiffnessController:
         self._ramp_pose = _toward(self._ramp_pose if self._ramp_pose is not None else target_pose,
                                   target_pose, self.config.max_pose_rate * dt)
         t0 = time.perf_counter()
-        solution = self.solve(self._ramp_pose, load, sp, warm_start=self._warm)
+        solution = self.solve(self._ramp_pose, load, sp, warm_start=self._reference())
         solve_time = time.perf_counter() - t0
         if not solution.success:
             return StepResult(self._command, _status_of(solution),

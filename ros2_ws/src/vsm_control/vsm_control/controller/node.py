@@ -56,6 +56,9 @@ class ControllerNode(Node):
         self.declare_parameter("max_pose_rate", 0.5, _float_param("setpoint ramp [rad/s]", 0.001, 10.0))
         self.declare_parameter("max_actuator_speed", 0.02, _float_param("command ramp per leg [m/s]", 1e-4, 0.5))
         self.declare_parameter("rig_state_timeout", 0.5, _float_param("RigState older than this is stale [s]", 0.01, 10.0))
+        self.declare_parameter("limit_margin", 0.9, _float_param(
+            "plan within this fraction of the 500 N / 10 bar limits (the driver enforces the full ones) [-]",
+            0.1, 1.0, True))
         self.declare_parameter("load_filter_gain", 0.2, _float_param("hold-pose load estimate filter per step [-]", 0.001, 1.0))
         self.declare_parameter("stiffness_weights", [0.0, 0.0], ParameterDescriptor(
             description="weighted_fit weights [w_pitch, w_roll] [(rad/Nm)^2]; [0, 0]: 1/target^2 (relative errors)",
@@ -77,6 +80,7 @@ class ControllerNode(Node):
             max_actuator_speed=self.get_parameter("max_actuator_speed").value,
             rig_state_timeout=self.get_parameter("rig_state_timeout").value,
             load_filter_gain=self.get_parameter("load_filter_gain").value,
+            limit_margin=self.get_parameter("limit_margin").value,
             stiffness_weights=weights if any(weights) else None))
         self._rejected: tuple[int, str, Setpoint] | None = None
 

@@ -72,6 +72,8 @@ class DriverNode(LifecycleNode):
             "CAN channel (e.g. can0, vcan0, ws://127.0.0.1:54701/); empty: config/can_bus.yaml"))
         self.declare_parameter("bitrate", 0, _descriptor(
             "bit rate [bit/s]; 0: config/can_bus.yaml", lo=0, hi=1_000_000, integer=True))
+        self.declare_parameter("cycle_period", 0.0, _descriptor(
+            "SYNC cycle period [s]; 0: config/can_bus.yaml (the bus-load check applies to either)", lo=0.0, hi=0.1))
         self.declare_parameter("bus_config", "", _descriptor("bus YAML; empty: the installed config/can_bus.yaml"))
         self.declare_parameter("driver_config", "", _descriptor("driver limits YAML; empty: config/driver.yaml"))
         self.declare_parameter("rig_config", "", _descriptor("rig parameter YAML; empty: config/rig.yaml"))
@@ -104,7 +106,8 @@ class DriverNode(LifecycleNode):
         try:
             cfg = load_bus_config(p("bus_config").value or None)
             overrides = {k: v for k, v in (("interface", p("interface").value), ("channel", p("channel").value),
-                                           ("bitrate", int(p("bitrate").value))) if v}
+                                           ("bitrate", int(p("bitrate").value)),
+                                           ("cycle_period", float(p("cycle_period").value))) if v}
             cfg = cfg.with_overrides(**overrides) if overrides else cfg
             params = load_params(p("rig_config").value or None)
             self.limits = load_safety_limits(p("driver_config").value or None, params)
