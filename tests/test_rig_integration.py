@@ -6,9 +6,9 @@ Tolerances (and why):
   pose steady state    3 mrad   angle sensor noise 0.2 mrad std + 0.19 mrad quantum, averaged;
                                 the rest is the dynamic rig's settling against the quasi-static
                                 solve the controller commands (< 0.1 % of K at rest, vsm_sim tests)
-  stiffness on the rig 5 %      identified from a 10 mrad deflection averaged over 50 samples
-                                (noise < 0.5 %), load unit in force control (its force loop
-                                tracks the commanded leg forces at steady state)
+  stiffness on the rig 5 %      identified from +-10 mrad deflections averaged over 100 samples
+                                (noise < 0.5 %), central difference (< 1 % nonlinearity), load
+                                unit in force control (it tracks the leg forces at steady state)
   no jump              0.5 mm   recover/restart re-synchronise to the measured positions; the
                                 spindles move less than this while the drives brake and hold
 Timeouts are generous deadlines for waits on topics and node states, not sleeps.
@@ -58,7 +58,7 @@ def healthy(rig):
     rig.inject("clear")
     rig.send_load_torque((0.0, 0.0))
     if rig.rig_state.bus_state == RigState.BUS_FAULT or not rig.rig_state.enabled:
-        assert rig.recover().success, rig.logs()
+        rig.wait(lambda: rig.recover().success, FAULT_TIMEOUT, "a successful recover")
         rig.wait(lambda: rig.rig_state.enabled and rig.rig_state.bus_state != RigState.BUS_FAULT,
                  FAULT_TIMEOUT, "the rig recovered")
     rig.send_setpoint(0.0, 0.0)
@@ -83,23 +83,27 @@ def test_step_setpoint_reaches_the_pose(healthy, target):
                                                 ((0.0, 0.05), 1, 400.0)],
                          ids=["neutral-pitch300", "pitch0.1-pitch600", "roll0.05-roll400"])
 def test_stiffness_identified_on_the_rig(healthy, pose, axis, target):
-    """Apply a small torque through the control unit at fixed actuator lengths, measure the
-    deflection, identify k = torque / deflection and compare with the requested target."""
+    """Apply small torques +t and -t through the control unit at fixed actuator lengths, measure
+    the deflections and identify k = 2 t / (x(+t) - x(-t)), against the requested target. The
+    central difference cancels the springs' first-order stiffening over the deflection (a one-sided
+    secant at 10 mrad is off by up to 8 % at these preloads; the central one by < 1 %, checked on
+    the quasi-static model)."""
     rig = healthy
     stiffness = {"pitch_stiffness": target} if axis == 0 else {"roll_stiffness": target}
     rig.send_setpoint(*pose, **stiffness)
     rig.wait_pose(pose, POSE_TOL, STEP_TIMEOUT)
-    before = rig.wait_stationary()
+    rig.wait_stationary()
     commanded = np.array(rig.commands[-1].actuator_lengths)
     torque = np.zeros(2)
     torque[axis] = target * 0.01  # ~10 mrad deflection
     rig.send_load_torque(torque)
-    after = rig.wait_stationary()
+    plus = rig.wait_stationary()
+    rig.send_load_torque(-torque)
+    minus = rig.wait_stationary()
     # The controller did not move the actuators (compliant mode, unchanged setpoint).
     np.testing.assert_allclose(rig.commands[-1].actuator_lengths, commanded, atol=1e-9)
-    deflection = after[axis] - before[axis]
-    identified = torque[axis] / deflection
-    assert identified == pytest.approx(target, rel=STIFFNESS_RTOL), (before, after)
+    identified = 2.0 * torque[axis] / (plus[axis] - minus[axis])
+    assert identified == pytest.approx(target, rel=STIFFNESS_RTOL), (plus, minus)
 
 
 def test_compliant_deflects_by_the_compliance_and_hold_pose_returns(healthy):
@@ -148,7 +152,7 @@ def _positions(rig) -> np.ndarray:
 
 
 @pytest.mark.parametrize("fault, target", [("silence_node", "10"), ("drive_fault", "vsm_leg_2"),
-                                           ("stick_sensor", "pitch")],
+                                           ("stick_sensor", "pitch_angle")],
                          ids=["sensor-module-stops", "drive-fault", "angle-sensor-stuck"])
 def test_fault_mid_run_safe_state_and_recover_without_jump(healthy, fault, target):
     rig = healthy
@@ -166,8 +170,10 @@ def test_fault_mid_run_safe_state_and_recover_without_jump(healthy, fault, targe
              "controller reports the rig fault")
     at_fault = _positions(rig)
     rig.inject("clear")
-    answer = rig.recover()
-    assert answer.success, answer.message
+    # The driver refuses to recover while the cause persists (e.g. the module's TPDOs not back yet).
+    answers = []
+    rig.wait(lambda: answers.append(rig.recover()) or answers[-1].success, FAULT_TIMEOUT,
+             "a successful recover")
     rig.wait(lambda: rig.rig_state.enabled and rig.rig_state.bus_state != RigState.BUS_FAULT, FAULT_TIMEOUT,
              "enabled after recover")
     np.testing.assert_allclose(_positions(rig), at_fault, atol=NO_JUMP)

@@ -162,8 +162,7 @@ class RigSystem(Node):
         self.driver = self._driver_process() if self.driver.proc is not None else self.driver
         self.driver.start()
         self.lifecycle.wait_ready(STARTUP_TIMEOUT)
-        assert self.lifecycle.transition("configure"), self.driver.log_path.read_text()[-3000:]
-        assert self.lifecycle.transition("activate"), self.driver.log_path.read_text()[-3000:]
+        self.lifecycle.bring_up(STARTUP_TIMEOUT)
         self.wait(lambda: self.rig_state is not None and self.rig_state.enabled, STARTUP_TIMEOUT, "the rig enabled")
 
     def start_controller(self) -> None:

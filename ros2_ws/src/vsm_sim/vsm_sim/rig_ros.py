@@ -29,6 +29,10 @@ class RigFaultService(Node):
 
     def _inject(self, fault: str, target: str, value: float, persistent: bool):
         inj = self.injector
+        if fault in ("stick_sensor", "noisy_sensor"):
+            names = sorted(ch.name for ch in inj.rig.module.channels.values())
+            if target not in names:
+                raise ValueError(f"unknown sensor channel {target!r} (one of {names})")
         if fault == "stick_sensor":
             return inj.stick_sensor(target)
         if fault == "noisy_sensor":

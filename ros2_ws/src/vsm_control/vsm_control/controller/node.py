@@ -113,6 +113,7 @@ class ControllerNode(Node):
             self._reject(status, reason, sp)
         else:
             self._rejected = None
+            self._on_timer()  # act on a new setpoint at once, not at the next tick
         return status, reason
 
     def _reject(self, status: int, reason: str, sp: Setpoint | None) -> None:

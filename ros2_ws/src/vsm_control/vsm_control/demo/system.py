@@ -130,6 +130,25 @@ class LifecycleClient:
     def state(self, timeout: float = 5.0) -> str:
         return self._call(self.get, GetState.Request(), timeout).current_state.label
 
+    def bring_up(self, timeout: float, attempt_timeout: float = 3.0) -> None:
+        """Configure and activate, whatever state the node is in. Each call is retried: after a
+        restart, DDS may still match the dead process's services for a while, and a request sent
+        there is never answered; get_state is idempotent, so it decides the next transition."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                state = self.state(attempt_timeout)
+                if state == "active":
+                    return
+                step = {"unconfigured": "configure", "inactive": "activate"}.get(state)
+                if step is None:
+                    raise RuntimeError(f"driver in lifecycle state {state!r}")
+                if not self.transition(step, max(attempt_timeout, 10.0)):
+                    raise RuntimeError(f"driver {step} failed")
+            except TimeoutError:
+                continue
+        raise TimeoutError(f"driver not active after {timeout:.1f} s")
+
     def transition(self, name: str, timeout: float = 15.0) -> bool:
         request = ChangeState.Request()
         request.transition.id = self.TRANSITIONS[name]

@@ -134,7 +134,16 @@ class DriverNode(LifecycleNode):
         try:
             self.bus.start_nodes()
             self.cycle.start()
-            self.cycle.enable()
+            try:
+                self.cycle.enable()
+            except DriverFault as exc:
+                if self.cycle.state != FAULT:
+                    raise
+                # A fault latched before this session (e.g. the drives tripped when the previous
+                # driver process died and SYNC stopped). Activate is the operator's explicit enable:
+                # clear it the way recover does, only if its cause is gone, re-synchronised.
+                self.get_logger().warning(f"fault latched at activation ({exc}); clearing it as recover would")
+                self.cycle.recover()
         except (DriverFault, Exception) as exc:
             self.get_logger().error(f"activate failed: {exc}")
             self._stop_cycle()
