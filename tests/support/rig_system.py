@@ -168,6 +168,9 @@ class RigSystem(Node):
     def start_controller(self) -> None:
         if self.controller.proc is not None:
             self.controller = controller_process(self.log_dir)
+        # A ControllerState from the new process means its participant and ours have matched, so a
+        # setpoint published now reaches it.
+        self.controller_state = None
         self.controller.start()
         self.wait(lambda: self.controller_state is not None, STARTUP_TIMEOUT, "ControllerState")
 
