@@ -4,6 +4,11 @@ with numeric Jacobians, Alg. 2 / Alg. 5) on the same cases, with the ratio.
 
 Run: python bench/runner.py model   (cwd = repo root, PYTHONPATH includes ros2_ws/src/vsm_control)
 Times in microseconds (us) or milliseconds (ms); medians and p99 over many calls (bench/common.py).
+The inverse solve is timed on the wall clock and the thread's CPU clock in the same calls:
+inverse_descheduled_us_p99 (wall - CPU) and inverse_p99_calls_descheduled_share (of the calls at
+the wall p99, the share of their time the shared host ran something else) attribute the wall p99;
+host_load_1min and host_steal_share (hypervisor steal over that measurement) describe the host, and
+ref_pow_ns / ref_loop_ns its current interpreter speed (figures scale with them).
 """
 from __future__ import annotations
 
@@ -74,6 +79,46 @@ def cpu_time_calls(fn, repeats: int, warmup: int = 10) -> dict:
     return {"median_us": statistics.median(samples), "p99_us": percentile(samples, 99)}
 
 
+def wall_cpu_calls(fn, repeats: int, warmup: int = 10) -> dict:
+    """Wall (perf_counter) and thread CPU time of the same calls, so the p99 can be attributed:
+    descheduled = wall - CPU per call (time the shared host ran something else) [us]."""
+    from common import percentile
+
+    for _ in range(warmup):
+        fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        c0 = time.thread_time_ns()
+        w0 = time.perf_counter_ns()
+        fn()
+        w1 = time.perf_counter_ns()
+        c1 = time.thread_time_ns()
+        wall.append((w1 - w0) / 1e3)
+        cpu.append((c1 - c0) / 1e3)
+    gap = sorted(w - c for w, c in zip(wall, cpu))
+    wall_p99 = percentile(wall, 99)
+    slow = [i for i, w in enumerate(wall) if w >= wall_p99]
+    return {"median_us": statistics.median(wall), "p99_us": wall_p99, "max_us": max(wall),
+            "cpu_median_us": statistics.median(cpu), "cpu_p99_us": percentile(cpu, 99),
+            "descheduled_p99_us": percentile(gap, 99),
+            # of the calls at or above the wall p99: the median share of their wall time spent descheduled
+            "p99_calls_descheduled_share": statistics.median(max(0.0, wall[i] - cpu[i]) / wall[i] for i in slow)}
+
+
+def _host_state() -> dict:
+    """1-min load average and the CPU jiffies so far (for the steal share over a run; Linux)."""
+    import os
+
+    out = {"load": os.getloadavg()[0]}
+    try:
+        with open("/proc/stat") as fh:
+            vals = [int(v) for v in fh.readline().split()[1:]]
+        out["total"], out["steal"] = sum(vals[:8]), vals[7]
+    except (OSError, IndexError, ValueError):
+        pass
+    return out
+
+
 def _cycler(items):
     it = itertools.cycle(items)
     return lambda: next(it)
@@ -131,10 +176,16 @@ def run() -> dict:
         res = quasistatic.solve_inverse(params, pose, load, "pitch_stiffness", pitch_stiffness=target)
         return res.actuator_lengths  # what a controller uses
 
-    t = time_calls(inverse, REPEATS)
+    h0 = _host_state()
+    t = wall_cpu_calls(inverse, REPEATS)
+    h1 = _host_state()
     out["inverse_us_median"], out["inverse_us_p99"], out["inverse_us_max"] = t["median_us"], t["p99_us"], t["max_us"]
-    t = cpu_time_calls(inverse, REPEATS)
-    out["inverse_cpu_us_median"], out["inverse_cpu_us_p99"] = t["median_us"], t["p99_us"]
+    out["inverse_cpu_us_median"], out["inverse_cpu_us_p99"] = t["cpu_median_us"], t["cpu_p99_us"]
+    out["inverse_descheduled_us_p99"] = t["descheduled_p99_us"]
+    out["inverse_p99_calls_descheduled_share"] = t["p99_calls_descheduled_share"]
+    out["host_load_1min"] = h1["load"]
+    if "total" in h0 and h1["total"] > h0["total"]:
+        out["host_steal_share"] = (h1["steal"] - h0["steal"]) / (h1["total"] - h0["total"])
     nxt_n = _cycler(i_args)
 
     def inverse_norange():

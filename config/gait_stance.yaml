@@ -42,7 +42,9 @@ study:
   # Offline (thesis) conditions: only |q_f| <= stroke, the actuator range and the work range are
   # enforced; the rig's 500 N / 10 bar limits are reported per point but not imposed (the 63 kg
   # peak torque needs ~2 kN in the front leg). The rig-scaled run scales the torque profile down
-  # until every point fits the rig's limits (times rig_margin) and imposes all limits.
+  # until every point fits the rig's limits (times rig_margin) and imposes all limits; the rig
+  # includes the control unit, whose two legs apply -f (500 N each): with the default geometry
+  # they bind first (scale ~0.20 with the 0.9 margin, against ~0.47 for the VSM alone).
   rig_margin: 0.9
   modes:
     predefined_stiffness:   # thesis Fig. 4.16: roll 900, pitch 800 Nm/rad (weighted fit: one free preload)

@@ -5,6 +5,7 @@ import pytest
 
 from model_cases import rig
 from vsm_control.model import gait as G
+from vsm_control.model import kinematics as Kin
 
 N_POINTS = 26  # 4 % steps keep the test fast; the study default is 51
 
@@ -43,7 +44,22 @@ def test_offline_study_and_back_computation(profile, study_params, mode):
     assert p.spring.d0 == 0.015
     cfg = profile.study["modes"][mode]
     run = G.solve_stance(p, profile, mode, cfg, n_points=N_POINTS)
-    assert run.success.all(), {r.status for r in run.results}
+    if mode == "predefined_stiffness":
+        # the 63 kg load stiffens pitch beyond 800 Nm/rad at mid stance: those points say so, with the
+        # range, and still return the (valid) best fit; the other points meet both targets' ranges
+        assert run.valid.all(), {r.status for r in run.results}
+        unreachable = [r for r in run.results if not r.success]
+        assert unreachable and {r.status for r in unreachable} == {"stiffness_target_unreachable"}
+        for r in unreachable:
+            lo, hi = r.reachable_range["pitch_stiffness"]
+            assert not lo <= 800.0 <= hi and "pitch stiffness target 800" in r.reason
+        for r in run.results:
+            if r.success:
+                for name, t in (("pitch_stiffness", 800.0), ("roll_stiffness", 900.0)):
+                    lo, hi = r.reachable_range[name]
+                    assert lo * (1 - 1e-6) <= t <= hi * (1 + 1e-6)
+    else:
+        assert run.success.all(), {r.status for r in run.results}
     # Appendix D: Alg. 3 from (q_a, q_f) returns angle and torque; Alg. 2 from (q_a, f) the angle
     assert np.nanmax(run.back_pose_error) < 1e-10
     assert np.nanmax(run.back_torque_error) < 1e-8
@@ -74,15 +90,44 @@ def test_energy_optimal_is_not_beaten_by_other_modes(profile, study_params):
     assert np.all(e1 <= e2 + 1e-9)
 
 
+def _load_unit_jacobian_fd(lu, pose, h=1e-6):
+    """dl_lu/dx (2,2) [m/rad] by central differences of the control unit's leg lengths."""
+    cols = []
+    for j in range(2):
+        dp = np.zeros(2)
+        dp[j] = h
+        cols.append((Kin.load_unit_leg_lengths(lu, np.asarray(pose) + dp)
+                     - Kin.load_unit_leg_lengths(lu, np.asarray(pose) - dp)) / (2 * h))
+    return np.array(cols).T
+
+
 def test_rig_scaled_study_respects_all_limits(profile, study_params):
+    # the rig = the VSM + the control unit, which applies -f so that the VSM legs carry the ankle load f
     p = study_params
+    lu = p.load_unit
     scale = G.rig_torque_scale(p, profile, n_points=11, margin=0.9)
-    assert 0.2 < scale < 1.0  # the rig carries well under half of the 63 kg torque profile
+    assert 0.1 < scale < 0.5  # the rig carries well under half of the 63 kg torque profile
     run = G.solve_stance(p, profile, "energy_optimal", {"objective": "min_energy"}, torque_scale=scale,
                          limits=p.limits, n_points=11)
     assert run.success.all() and run.rig_ok.all()
+    # VSM legs and springs within limits at every stance point
     assert np.max(np.abs(run.column("leg_forces"))) <= 500.0 * (1 + 1e-9)
     assert np.max(run.column("chamber_pressures")) <= 1e6 * (1 + 1e-9)
+    # control-unit legs: F_lu from J_luᵀ F_lu = -f with a finite-difference J_lu, within 500 N everywhere
+    peak = 0.0
+    for i, r in enumerate(run.results):
+        jac = _load_unit_jacobian_fd(lu, r.pose)
+        f_lu = np.linalg.solve(jac.T, -r.external_torque)
+        assert np.allclose(run.load_unit_forces[i], f_lu, rtol=1e-6, atol=1e-6)
+        assert np.allclose(jac.T @ run.load_unit_forces[i] + r.external_torque, 0.0, atol=1e-6)
+        peak = max(peak, np.max(np.abs(f_lu)))
+    assert peak <= 0.9 * 500.0 * (1 + 1e-6)  # the same margin as the VSM
+    # with this geometry the control unit binds: without the margin its peak leg force is the 500 N limit
+    assert peak / 0.9 == pytest.approx(500.0, rel=1e-6)
+    # and the VSM alone would carry more: its own limit lies above the control unit's
+    vsm_only = G.solve_stance(p, profile, "f", {"objective": "min_force"}, torque_scale=scale / 0.9 * 1.05,
+                              limits=p.limits, n_points=11, back_compute=False)
+    assert vsm_only.success.all() and not vsm_only.rig_ok.all()
     unscaled = G.solve_stance(p, profile, "energy_optimal", {"objective": "min_energy"}, limits=p.limits,
                               n_points=11, back_compute=False)
     assert not unscaled.success.all()

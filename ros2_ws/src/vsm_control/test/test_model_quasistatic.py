@@ -268,3 +268,94 @@ def test_weighted_fit_closed_form_at_neutral():
         assert res.success and res.preload > 0
         assert res.stiffness_matrix[0, 0] == pytest.approx(k_star, rel=1e-9)
         assert res.stiffness_matrix[1, 1] == pytest.approx(k_star, rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- weighted-fit reachability
+def _ranges(p, pose, f):
+    """Exact reachable K_bb and K_gg ranges [Nm/rad] over the admissible preloads (single-target solver)."""
+    res = Q.solve_inverse(p, pose, f, "pitch_stiffness", pitch_stiffness=1.0)
+    return res.reachable_range["pitch_stiffness"], res.reachable_range["roll_stiffness"]
+
+
+def test_weighted_fit_target_outside_its_range_is_reported_with_best_fit():
+    p = rig("intrinsic", True)
+    pose, f = (0.15, 0.05), (10.0, 2.0)
+    (pb_lo, pb_hi), (rg_lo, rg_hi) = _ranges(p, pose, f)
+    t_pitch, t_roll = 1.5 * pb_hi, 0.5 * (rg_lo + rg_hi)
+    res = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=t_pitch, roll_stiffness=t_roll)
+    assert not res.success and res.status == "stiffness_target_unreachable"
+    assert "pitch stiffness target" in res.reason and "roll stiffness" not in res.reason
+    assert f"{pb_hi:.6g}" in res.reason  # the range is named
+    assert res.reachable_range["pitch_stiffness"] == pytest.approx((pb_lo, pb_hi), rel=1e-9)
+    assert res.reachable_range["roll_stiffness"] == pytest.approx((rg_lo, rg_hi), rel=1e-9)
+    # the best weighted fit is still returned, and it is a valid configuration
+    assert res.configuration_valid and not res.violations
+    assert res.residuals["equilibrium"] < 1e-9 and np.all(res.stiffness_eigenvalues > 0)
+    w = res.targets["weights"]
+    s_lo, s_hi = res.preload_range
+    grid = [Q.solve_inverse(p, pose, f, "preload", preload=s) for s in np.linspace(s_lo, s_hi, 401)]
+
+    def fit(r):
+        k = r.stiffness_matrix
+        return w[0] * (k[0, 0] - t_pitch) ** 2 + w[1] * (k[1, 1] - t_roll) ** 2
+
+    best = min(fit(r) for r in grid)
+    assert fit(res) <= best + 1e-9 * best
+
+
+def test_weighted_fit_below_the_roll_range_and_both_out_of_range():
+    p = rig()
+    pose, f = (-0.2, 0.1), (-9.0, 3.0)
+    (pb_lo, pb_hi), (rg_lo, rg_hi) = _ranges(p, pose, f)
+    res = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=0.5 * (pb_lo + pb_hi),
+                          roll_stiffness=0.5 * rg_lo)
+    assert res.status == "stiffness_target_unreachable"
+    assert "roll stiffness target" in res.reason and "pitch stiffness" not in res.reason
+    both = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=2.0 * pb_hi, roll_stiffness=0.5 * rg_lo)
+    assert both.status == "stiffness_target_unreachable"
+    assert "pitch stiffness target" in both.reason and "roll stiffness target" in both.reason
+
+
+def test_weighted_fit_of_individually_reachable_targets_succeeds_as_a_compromise():
+    # one free preload: both targets inside their own ranges but not met at once -> success (rule)
+    p = rig()
+    pose, f = (0.1, 0.05), (10.0, 2.0)
+    (pb_lo, pb_hi), (rg_lo, rg_hi) = _ranges(p, pose, f)
+    t_pitch, t_roll = pb_lo + 0.9 * (pb_hi - pb_lo), rg_lo + 0.1 * (rg_hi - rg_lo)
+    res = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=t_pitch, roll_stiffness=t_roll)
+    _check_solution(p, res, pose, f)
+    assert res.residuals["target"] > 10.0  # not met jointly [Nm/rad] ...
+    assert res.reason == ""                 # ... and that is no failure
+    # a zero weight drops that target from the check (and from the fit)
+    res = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=t_pitch, roll_stiffness=0.1 * rg_lo,
+                          weights=(1.0, 0.0))
+    assert res.success and res.stiffness_matrix[0, 0] == pytest.approx(t_pitch, rel=1e-6)
+
+
+def test_weighted_fit_reachability_matches_the_exact_ranges():
+    # the cheap convexity decision against the exact ranges, on random requests and targets
+    # (targets within 1e-4 of a range end are skipped: there the 1e-6 tolerance decides)
+    p = rig("extrinsic", True)
+    rng = np.random.default_rng(7)
+    decided = {True: 0, False: 0}
+    for _ in range(60):
+        pose = (rng.uniform(-0.4, 0.4), rng.uniform(-0.15, 0.15))
+        f = (rng.uniform(-20.0, 20.0), rng.uniform(-5.0, 5.0))
+        ranges = _ranges(p, pose, f)
+        targets = [lo + rng.uniform(-0.3, 1.3) * (hi - lo) for lo, hi in ranges]
+        targets = [max(t, 1.0) for t in targets]
+        inside = [lo <= t <= hi for t, (lo, hi) in zip(targets, ranges)]
+        if any(min(abs(t - lo), abs(t - hi)) < 1e-4 * hi for t, (lo, hi) in zip(targets, ranges)):
+            continue
+        warm = Q.solve_inverse(p, pose, f, "min_energy")
+        for ws in (None, warm):
+            res = Q.solve_inverse(p, pose, f, "weighted_fit", pitch_stiffness=targets[0], roll_stiffness=targets[1],
+                                  warm_start=ws)
+            assert res.configuration_valid
+            assert res.success == all(inside), (pose, f, targets, ranges, res.reason)
+            if not res.success:
+                assert res.status == "stiffness_target_unreachable"
+                assert ("pitch stiffness target" in res.reason) == (not inside[0])
+                assert ("roll stiffness target" in res.reason) == (not inside[1])
+            decided[res.success] += 1
+    assert decided[True] >= 20 and decided[False] >= 20  # both outcomes exercised (both warm and cold)

@@ -40,9 +40,12 @@ quasistatic (Table 2, Alg. 2-5)
         roll_stiffness=None, weights=None, preload=None, warm_start=None, limits=None,
         spring_stroke_limits=None, report_range=True) -> InverseResult   (reachable_range computed lazily)
         objectives: 'pitch_stiffness', 'roll_stiffness', 'weighted_fit', 'min_energy', 'min_force', 'preload'
+        (a stiffness target outside its own reachable range -> 'stiffness_target_unreachable', success
+        False, ranges in reason/reachable_range, nearest / best-fit configuration returned)
     results: success, status ('ok' | failure code), reason, iterations, residuals, violations, pose,
         external_torque, actuator_lengths, spring_deflections, leg_forces, stiffness_matrix,
-        stiffness_eigenvalues, ... (InverseResult also preload, preload_range, reachable_range); to_dict()
+        stiffness_eigenvalues, ... (InverseResult also preload, preload_range, reachable_range,
+        configuration_valid); to_dict()
     thesis_inverse / thesis_inverse_stiffness / thesis_forward: the thesis's scipy least_squares way
 analysis (config/design_analysis.yaml): manipulability_maps, singular_poses, stiffness_maps, transmission,
     write_analysis(params, design, out_dir) -> summary (Fig. 4.3, Fig. 4.9, Table 4 as PNG + CSV)

@@ -269,7 +269,9 @@ def _cmd_gait(args, params) -> int:
         if summary.get("rig_scale") is not None:
             sys.stdout.write(f"  rig-scaled torque factor: {summary['rig_scale']:.4g}\n")
         for name, s in summary["runs"].items():
-            sys.stdout.write(f"  {name:34s} solved {s['solved']}/{s['points']}, within rig limits "
+            unmet = (f" (+{s['stiffness_target_unreachable']} best fits, stiffness target out of reach)"
+                     if s["stiffness_target_unreachable"] else "")
+            sys.stdout.write(f"  {name:34s} solved {s['solved']}/{s['points']}{unmet}, within rig limits "
                              f"{s['within_rig_limits']}, max |tau| {s['max_abs_leg_force_N']:.4g} N, back error "
                              f"{s['max_back_pose_error_rad']:.2g} rad / {s['max_back_torque_error_Nm']:.2g} Nm\n")
     return 0

@@ -12,9 +12,17 @@ Back computation (Appendix D): each solution (q_a, q_f) is fed to the full forwa
 (Alg. 3: pose and load from q_a + q_f) and to the forward model (Alg. 2: pose from q_a and the
 load); the errors against the inputs are reported.
 
+With a stiffness objective a target may lie outside what a stance point allows (e.g. pitch
+800 Nm/rad under the 63 kg load, whose reachable pitch stiffness starts above it): that point is
+reported as 'stiffness_target_unreachable' (success False, the ranges in its reason and
+reachable_range) with the best-fit configuration, which is still valid (GaitRun.valid), so the
+warm start and the back computation continue through it.
+
 Offline conditions follow the thesis (only stroke, actuator range and work range enforced); the
 rig's force/pressure limits are reported per point. The rig-scaled study scales the torque
-profile down to what the rig can carry and enforces every limit.
+profile down to what the rig can carry and enforces every limit; the rig includes the testbed's
+control unit, which applies -f so that the VSM legs carry the ankle load f, and its leg forces
+count too (rig_torque_scale, GaitRun.load_unit_forces, rig_ok).
 """
 from __future__ import annotations
 
@@ -24,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .kinematics import load_unit_leg_forces, load_unit_leg_lengths
 from .params import Limits, VSMParams, config_path, load_yaml
 from .quasistatic import InverseResult, solve_forward, solve_forward_full, solve_inverse
 
@@ -89,10 +98,11 @@ class GaitRun:
     pitch: np.ndarray
     torque: np.ndarray               # f_beta [Nm] requested
     results: list
-    rig_ok: np.ndarray               # within the rig's 500 N / 10 bar limits
+    rig_ok: np.ndarray               # within the rig's limits: VSM 500 N / 10 bar and control-unit legs
     back_pose: np.ndarray            # (n,2) pose from Alg. 3 (q_a + q_f -> x) [rad]
     back_torque: np.ndarray          # (n,2) load from Alg. 3 (f = J†ᵀ F(q_f)) [Nm]
     forward_pose: np.ndarray         # (n,2) pose from Alg. 2 (q_a, f -> x), cold start [rad]
+    load_unit_forces: np.ndarray     # (n,2) control-unit leg forces F_lu, J_luᵀ F_lu = -f [N] (on the rig)
 
     @property
     def back_pose_error(self) -> np.ndarray:
@@ -113,6 +123,13 @@ class GaitRun:
     def success(self) -> np.ndarray:
         return np.array([r.success for r in self.results])
 
+    @property
+    def valid(self) -> np.ndarray:
+        """Per point: the configuration holds pose and load within the limits (InverseResult.
+        configuration_valid), including points where a stiffness target is unreachable and the
+        best fit was returned (success False there)."""
+        return np.array([r.configuration_valid for r in self.results])
+
     def column(self, name: str) -> np.ndarray:
         return np.array([getattr(r, name) for r in self.results])
 
@@ -121,7 +138,7 @@ class GaitRun:
         header = ["percent", "pitch_rad", "roll_rad", "f_beta_Nm", "f_gamma_Nm", "q_a1_m", "q_a2_m", "q_a3_m",
                   "q_f1_m", "q_f2_m", "q_f3_m", "tau1_N", "tau2_N", "tau3_N", "k_bb", "k_bg", "k_gg",
                   "eig_min", "eig_max", "preload_N", "energy_J", "p_max_Pa", "success", "rig_limits_ok",
-                  "back_pose_err_rad", "back_torque_err_Nm", "forward_pose_err_rad"]
+                  "back_pose_err_rad", "back_torque_err_Nm", "forward_pose_err_rad", "lu_force1_N", "lu_force2_N"]
         rows = []
         for i, r in enumerate(self.results):
             rows.append([self.percent[i], r.pose[0], r.pose[1], r.external_torque[0], r.external_torque[1],
@@ -129,7 +146,7 @@ class GaitRun:
                          r.stiffness_matrix[0, 0], r.stiffness_matrix[0, 1], r.stiffness_matrix[1, 1],
                          *r.stiffness_eigenvalues, r.preload, r.spring_energy, float(np.max(r.chamber_pressures)),
                          float(r.success), float(self.rig_ok[i]), self.back_pose_error[i],
-                         self.back_torque_error[i], self.forward_pose_error[i]])
+                         self.back_torque_error[i], self.forward_pose_error[i], *self.load_unit_forces[i]])
         return header, np.array(rows, dtype=float)
 
 
@@ -160,19 +177,25 @@ def solve_stance(params: VSMParams, profile: StanceProfile, mode: str, mode_cfg:
     results: list[InverseResult] = []
     warm = None
     rig = params.limits
-    rig_ok, back_x, back_f, fwd_x = [], [], [], []
+    lu_max = params.load_unit.limits.max_leg_force
+    rig_ok, back_x, back_f, fwd_x, lu_forces = [], [], [], [], []
     nan2 = [math.nan, math.nan]
     for i in range(len(pct)):
-        res = solve_inverse(params, (pitch[i], profile.roll), (torque[i], roll_torque), warm_start=warm,
-                            limits=lim, **kw)
+        pose, load = (pitch[i], profile.roll), (torque[i], roll_torque)
+        res = solve_inverse(params, pose, load, warm_start=warm, limits=lim, **kw)
         results.append(res)
-        if res.success:
+        valid = res.configuration_valid  # also a best fit whose stiffness target is out of reach
+        if valid:
             warm = res
+        # on the rig the control unit applies -f, so that the VSM legs carry the ankle load f
+        f_lu = load_unit_leg_forces(params.load_unit, pose, (-load[0], -load[1]))
+        lu_forces.append(f_lu.tolist())
         slack = 1.0 + 1e-9  # the solver may sit exactly on a limit
-        ok = bool(res.success and np.all(np.abs(res.leg_forces) <= rig.max_leg_force * slack)
-                  and np.all(res.chamber_pressures <= rig.max_chamber_pressure * slack))
+        ok = bool(valid and np.all(np.abs(res.leg_forces) <= rig.max_leg_force * slack)
+                  and np.all(res.chamber_pressures <= rig.max_chamber_pressure * slack)
+                  and np.all(np.abs(f_lu) <= lu_max * slack))
         rig_ok.append(ok)
-        if back_compute and res.success:
+        if back_compute and valid:
             # no warm start: the back computation must find the pose on its own
             full = solve_forward_full(params, res.actuator_lengths, res.spring_deflections)
             back_x.append(full.pose.tolist() if full.success else nan2)
@@ -187,27 +210,54 @@ def solve_stance(params: VSMParams, profile: StanceProfile, mode: str, mode_cfg:
             progress()
     return GaitRun(mode=mode, torque_scale=torque_scale, percent=pct, pitch=pitch, torque=torque,
                    results=results, rig_ok=np.array(rig_ok), back_pose=np.array(back_x),
-                   back_torque=np.array(back_f), forward_pose=np.array(fwd_x))
+                   back_torque=np.array(back_f), forward_pose=np.array(fwd_x),
+                   load_unit_forces=np.array(lu_forces).reshape(len(pct), 2))
 
 
 def rig_torque_scale(params: VSMParams, profile: StanceProfile, n_points: int | None = None,
                      margin: float = 0.9, iterations: int = 30) -> float:
-    """Largest factor on the torque profile that the rig can hold at every stance point within all
-    its limits (min-force preload, bisection), times ``margin``."""
+    """Largest factor on the torque profile that the rig can carry at every stance point within all
+    its limits, times ``margin``.
+
+    The rig is the VSM plus the testbed's control unit (thesis 5): the control unit applies -f to
+    the end-effector so that the VSM legs carry the ankle load f (f = J†ᵀτ [Nm], thesis 3.6). A
+    scale is feasible when at every stance point (pose (beta, gamma), load f = scale f_profile)
+      1. the VSM holds pose and load within all its limits (leg force, chamber pressure, spring
+         stroke, actuator range) with the min-force preload (solve_inverse 'min_force' succeeds), and
+      2. both control-unit leg forces F_lu, J_luᵀ F_lu = -f (kinematics.load_unit_leg_forces), stay
+         within params.load_unit.limits.max_leg_force [N].
+    Condition 2 is linear in the scale (J_lu depends on the pose only), so its bound is exact; the
+    largest scale meeting both is found by bisection (at most 1), and the margin applies to it, so
+    both the VSM and the control unit keep the same margin. Raises ValueError when no load at all
+    is feasible (a stance pose outside the VSM's or the control unit's actuator range).
+    """
     pct, pitch, tq = profile.sample(n_points)
+    lu = params.load_unit
+    lu_max = float(lu.limits.max_leg_force)
+    loads = [(tq[i] * profile.body_mass, profile.roll_torque_per_kg * profile.body_mass) for i in range(len(pct))]
+    lu_peak = 0.0  # max |F_lu| over the stance at scale 1 [N]
+    for i in range(len(pct)):
+        pose = (pitch[i], profile.roll)
+        lengths = load_unit_leg_lengths(lu, pose)
+        if np.any(lengths < lu.limits.actuator_min) or np.any(lengths > lu.limits.actuator_max):
+            raise ValueError(f"the control unit cannot reach the stance pose at {pct[i]:.1f} % stance "
+                             f"(leg lengths {lengths.tolist()} m outside its actuator range)")
+        lu_peak = max(lu_peak, float(np.max(np.abs(load_unit_leg_forces(lu, pose, (-loads[i][0], -loads[i][1]))))))
 
     def feasible(scale: float) -> bool:
-        for i in range(len(pct)):
-            r = solve_inverse(params, (pitch[i], profile.roll),
-                              (tq[i] * profile.body_mass * scale, profile.roll_torque_per_kg * profile.body_mass * scale),
+        if scale * lu_peak > lu_max * (1.0 + 1e-12):  # control-unit legs
+            return False
+        for i in range(len(pct)):  # VSM legs and springs
+            r = solve_inverse(params, (pitch[i], profile.roll), (loads[i][0] * scale, loads[i][1] * scale),
                               "min_force")
             if not r.success:
                 return False
         return True
 
-    if feasible(1.0):
-        return margin
-    lo, hi = 0.0, 1.0
+    hi = 1.0 if lu_peak * 1.0 <= lu_max else lu_max / lu_peak
+    if feasible(hi):
+        return hi * margin
+    lo = 0.0
     if not feasible(lo):
         raise ValueError("the rig cannot hold the stance poses even without load")
     for _ in range(iterations):
@@ -245,7 +295,7 @@ def run_study(params: VSMParams, profile: StanceProfile, *, n_points: int | None
 
 def summary(run: GaitRun) -> dict:
     """Flat figures of one run (max forces, stiffness range, back-computation errors)."""
-    ok = run.success
+    ok = run.valid
     forces = np.array([r.leg_forces for r in run.results])
     k = np.array([r.stiffness_matrix for r in run.results])
     def finite_max(a):
@@ -254,7 +304,9 @@ def summary(run: GaitRun) -> dict:
         return float(a.max()) if a.size else math.nan
     return {
         "mode": run.mode, "torque_scale": run.torque_scale, "points": len(run.results),
-        "solved": int(ok.sum()), "within_rig_limits": int(run.rig_ok.sum()),
+        "solved": int(run.success.sum()), "valid_configurations": int(ok.sum()),
+        "stiffness_target_unreachable": sum(r.status == "stiffness_target_unreachable" for r in run.results),
+        "within_rig_limits": int(run.rig_ok.sum()),
         "max_abs_leg_force_N": finite_max(np.abs(forces)),
         "max_front_leg_force_N": finite_max(np.abs(forces[:, 2])),
         "pitch_stiffness_range": [float(np.nanmin(k[:, 0, 0])), float(np.nanmax(k[:, 0, 0]))] if ok.any() else None,
@@ -347,7 +399,7 @@ def write_study(study: dict, profile: StanceProfile, out_dir) -> dict:
         # Appendix D: back computation of angle and torque from the solution (Alg. 3)
         fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
         for name, run in runs.items():
-            ok = run.success
+            ok = run.valid
             axes[0].plot(run.percent[ok], np.degrees(run.pitch[ok]), "-", lw=2, alpha=0.4)
             axes[0].plot(run.percent[ok], np.degrees(run.back_pose[ok, 0]), ".",
                          ms=3, label=f"{name}: max err {np.nanmax(run.back_pose_error):.1e} rad")

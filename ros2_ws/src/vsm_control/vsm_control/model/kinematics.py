@@ -56,10 +56,12 @@ def leg_geometry_scalar(mech, beta: float, gamma: float, second_order: bool = Tr
     sb = math.sin(beta)
     cg = math.cos(gamma)
     sg = math.sin(gamma)
-    lengths = []
-    jac = []
-    hess = []
+    n = len(legs)
+    lengths = [0.0] * n
+    jac = [None] * n
+    hess = [None] * n if second_order else []
     sqrt = math.sqrt
+    i = 0
     if intrinsic:  # R = Rx(gamma) Ry(beta): v = Ry b, p = Rx v
         for cx, cy, cz, bx, by, bz in legs:
             vx = cb * bx + sb * bz
@@ -74,13 +76,13 @@ def leg_geometry_scalar(mech, beta: float, gamma: float, second_order: bool = Tr
             t = dy * sg - dz * cg
             jb = (dx * vz + vx * t) * inv          # d . Rx Ry' b,  Rx Ry' b = (vz, sg vx, -cg vx)
             jg = (dz * py - dy * pz) * inv         # d . Rx' Ry b,  Rx' Ry b = (0, -pz, py)
-            lengths.append(length)
-            jac.append((jb, jg))
+            lengths[i] = length
+            jac[i] = (jb, jg)
             if second_order:
-                hbb = (vx * vx + vz * vz - dx * vx + vz * t - jb * jb) * inv
-                hbg = (vx * (dy * cg + dz * sg - by) - jb * jg) * inv
-                hgg = (by * by + vz * vz - dy * py - dz * pz - jg * jg) * inv
-                hess.append((hbb, hbg, hgg))
+                hess[i] = ((vx * vx + vz * vz - dx * vx + vz * t - jb * jb) * inv,
+                           (vx * (dy * cg + dz * sg - by) - jb * jg) * inv,
+                           (by * by + vz * vz - dy * py - dz * pz - jg * jg) * inv)
+            i += 1
     else:  # R = Ry(beta) Rx(gamma): w = Rx b, p = Ry w
         for cx, cy, cz, bx, by, bz in legs:
             wy = cg * by - sg * bz
@@ -95,13 +97,13 @@ def leg_geometry_scalar(mech, beta: float, gamma: float, second_order: bool = Tr
             e = dx * sb + dz * cb
             jb = (dx * pz - dz * px) * inv         # d . Ry' Rx b,  = (pz, 0, -px)
             jg = (wy * e - dy * wz) * inv          # d . Ry Rx' b,  = (sb wy, -wz, cb wy)
-            lengths.append(length)
-            jac.append((jb, jg))
+            lengths[i] = length
+            jac[i] = (jb, jg)
             if second_order:
-                hbb = (px * px + pz * pz - dx * px - dz * pz - jb * jb) * inv
-                hbg = (wy * (dx * cb - dz * sb - bx) - jb * jg) * inv
-                hgg = (wy * wy + wz * wz - wz * e - dy * wy - jg * jg) * inv
-                hess.append((hbb, hbg, hgg))
+                hess[i] = ((px * px + pz * pz - dx * px - dz * pz - jb * jb) * inv,
+                           (wy * (dx * cb - dz * sb - bx) - jb * jg) * inv,
+                           (wy * wy + wz * wz - wz * e - dy * wy - jg * jg) * inv)
+            i += 1
     return lengths, jac, hess
 
 

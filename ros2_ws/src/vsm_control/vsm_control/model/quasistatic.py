@@ -19,10 +19,15 @@ Problems (Table 2):
                       leg forces are τ = τ_p + s n, τ_p = J† (J†ᵀJ†)⁻¹ f the minimum-norm solution and
                       n the unit kernel direction of J†ᵀ (Fig. 3.6); the single internal preload s [N]
                       is the only free parameter. Every limit maps to an interval of s (exact), and
-                      s is chosen for the objective by 1-D bracketed Newton:
+                      s is chosen for the objective by safeguarded 1-D Newton-type steps on K_vv(s)
+                      with its analytic first and second derivatives (quadratic-model steps, brackets):
         'pitch_stiffness'  K_beta_beta = pitch_stiffness   [Nm/rad]
         'roll_stiffness'   K_gamma_gamma = roll_stiffness  [Nm/rad]
-        'weighted_fit'     min w_b (K_bb - t_b)² + w_g (K_gg - t_g)² (default w = 1/t²: relative errors)
+        'weighted_fit'     min w_b (K_bb - t_b)² + w_g (K_gg - t_g)² (default w = 1/t²: relative errors);
+                           one preload cannot in general meet both targets, so the fit succeeds when
+                           each weighted target lies within its own reachable range (min..max of its
+                           K_vv over the admissible preloads); a target outside it gives
+                           'stiffness_target_unreachable' with the ranges and the best fit
         'min_energy'       min stored spring energy sum e(q_f,i) (thesis's future-work criterion)
         'min_force'        min max_i |τ_i| (keeps the drives furthest from their force limit)
         'preload'          s = preload [N] given directly
@@ -37,13 +42,23 @@ Problems (Table 2):
 
 Every result has success, status ('ok' or a failure code), reason, iterations and residuals; limit
 violations are never silent. Malformed input (NaN, wrong shapes) raises ValueError.
-Tolerances: equilibrium residual |J†ᵀτ(q_f) - f| < 1e-6 Nm for success (typically 1e-12), spring
-law residual < 1e-6 N, kinematic residual |l - q_a - q_f| < 1e-12 m; stiffness targets are solved to
-~1e-10 relative and success requires 1e-6 relative.
+Tolerances: equilibrium residual |J†ᵀτ(q_f) - f| < 1e-6 Nm for success (typically 1e-13), spring
+law residual < 1e-6 N (typically 1e-12), kinematic residual |l - q_a - q_f| < 1e-12 m; stiffness
+targets are solved to 1e-9 relative (typically 1e-13) and success requires 1e-6 relative.
+
+Speed (the inverse solve runs in a control loop): everything is plain floats (numpy object
+creation dominates 3-element work); the per-pose geometry is computed once per solve; each
+evaluation of K_vv(s) is one Newton pass per leg from a Taylor predictor or the spring law's
+table; a stiffness target typically needs 3 evaluations (the reference preload, two model steps)
+and a last step taken without evaluating, verified by the final configuration; result arrays are
+created on first access.
 """
 from __future__ import annotations
 
 import math
+import struct
+from math import asinh
+
 import numpy as np
 
 from .kinematics import _pose, forward_kinematics, leg_geometry_scalar
@@ -57,6 +72,8 @@ EQUILIBRIUM_TOL = 1e-6      # [Nm] success threshold on |J†ᵀτ - f|
 SPRING_TOL = 1e-6           # [N] success threshold on |F(q_f) - τ|
 TARGET_RTOL = 1e-9          # relative tolerance on stiffness targets
 LIMIT_SLACK = 1e-9          # relative slack when re-checking limits on the final solution
+_PROBE_TOWARD_MIN = 0.5   # reachability probe: this far from the model's root towards its minimum
+_FORCE_RTOL = 1e-14         # final spring solve: |F(q_f) - τ| below this fraction of the chamber forces (~50 ulp)
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -64,31 +81,29 @@ _NAN3 = (math.nan, math.nan, math.nan)
 # results
 # --------------------------------------------------------------------------------------------
 class _LazyArray:
-    """Read-only numpy view into a result's flat data, created on first access and then cached in
-    the instance (numpy object creation dominates the cost of tiny results)."""
+    """Read-only numpy array field of a result, created from the result's flat data on first
+    access and then cached in the instance (numpy object creation dominates the cost of tiny
+    results, and most callers read one or two fields)."""
 
-    __slots__ = ("name", "start", "shape", "size")
+    __slots__ = ("name", "start", "stop", "shape", "pack")
 
     def __init__(self, name: str, start: int, shape: tuple):
         self.name = name
         self.start = start
         self.shape = shape
-        self.size = int(np.prod(shape))
+        size = int(np.prod(shape))
+        self.stop = start + size
+        self.pack = struct.Struct(f"={size}d").pack
 
     def __get__(self, obj, owner=None):
         if obj is None:
             return self
-        d = obj.__dict__
-        arr = d.get("_array")
-        if arr is None:
-            arr = np.array(d["_flat"], dtype=float)
-            arr.setflags(write=False)
-            d["_array"] = arr
-        view = arr[self.start:self.start + self.size]
+        # packed doubles: the fastest way from floats to an array; read-only (a bytes buffer)
+        arr = np.frombuffer(self.pack(*obj.__dict__["_flat"][self.start:self.stop]), dtype=float)
         if len(self.shape) > 1:
-            view = view.reshape(self.shape)
-        d[self.name] = view
-        return view
+            arr = arr.reshape(self.shape)
+        obj.__dict__[self.name] = arr
+        return arr
 
 
 class _Result:
@@ -123,7 +138,48 @@ class _Result:
         out = {name: _plain(getattr(self, name)) for name in self._SCALARS}
         for name, _ in self._ARRAYS:
             out[name] = getattr(self, name).tolist()
+        for name in self._DERIVED:
+            out[name] = getattr(self, name).tolist()
         return out
+
+    _DERIVED: tuple = ()  # array fields computed from others on first access (see _Derived)
+
+
+class _Derived:
+    """Array field computed from other fields on first access, then cached in the instance (a
+    non-data descriptor: the instance's cached value takes precedence)."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else self.fn(obj)
+
+
+def _eigenvectors(result) -> np.ndarray:
+    """stiffness_eigenvectors (2,2) (columns, ascending eigenvalues) from stiffness_matrix: computed
+    on first access (most callers never read them)."""
+    k = result.stiffness_matrix
+    if not np.all(np.isfinite(k)):
+        vec = np.full((2, 2), math.nan)
+    else:
+        _, (v_lo, v_hi) = eig_sym2(float(k[0, 0]), float(k[0, 1]), float(k[1, 1]))
+        vec = np.array([[v_lo[0], v_hi[0]], [v_lo[1], v_hi[1]]])
+    vec.setflags(write=False)
+    result.__dict__["stiffness_eigenvectors"] = vec
+    return vec
+
+
+def _achieved(result) -> dict:
+    """InverseResult.achieved, computed on first access: pitch_stiffness K_bb, roll_stiffness K_gg
+    [Nm/rad], preload [N], spring_energy [J], max_leg_force max |τ_i| [N]."""
+    k = result.stiffness_matrix
+    out = {"pitch_stiffness": float(k[0, 0]), "roll_stiffness": float(k[1, 1]), "preload": result.preload,
+           "spring_energy": result.spring_energy, "max_leg_force": float(np.max(np.abs(result.leg_forces)))}
+    result.__dict__["achieved"] = out
+    return out
 
 
 class InverseResult(_Result):
@@ -137,7 +193,7 @@ class InverseResult(_Result):
     ascending (2,), stiffness_eigenvectors (columns); chamber_pressures (3,2) (p_a, p_b) [Pa];
     spring_energy [J]; targets, achieved, reachable_range ({'pitch_stiffness': (lo, hi)} [Nm/rad]);
     iterations (function evaluations of the 1-D problem); residuals (equilibrium [Nm], spring [N],
-    kinematic [m], target); violations (text per violated limit).
+    kinematic [m], target); violations (text per violated limit); configuration_valid.
     """
 
     _SCALARS = ("success", "status", "reason", "objective", "preload", "preload_range", "spring_energy",
@@ -162,8 +218,44 @@ class InverseResult(_Result):
     _ARRAYS = (("pose", (2,)), ("external_torque", (2,)), ("actuator_lengths", (3,)),
                ("spring_deflections", (3,)), ("leg_forces", (3,)), ("leg_lengths", (3,)),
                ("kernel_direction", (3,)), ("stiffness_matrix", (2, 2)), ("stiffness_active", (2, 2)),
-               ("stiffness_passive", (2, 2)), ("stiffness_eigenvalues", (2,)),
-               ("stiffness_eigenvectors", (2, 2)), ("chamber_pressures", (3, 2)))
+               ("stiffness_passive", (2, 2)), ("stiffness_eigenvalues", (2,)), ("chamber_pressures", (3, 2)))
+    _DERIVED = ("stiffness_eigenvectors",)
+    stiffness_eigenvectors = _Derived(_eigenvectors)
+    achieved = _Derived(_achieved)
+
+    @property
+    def configuration_valid(self) -> bool:
+        """True when the returned configuration holds the pose and load (residuals below the
+        success tolerances), respects every limit and is stable, even if a stiffness target was
+        not met (status 'stiffness_target_unreachable': the nearest admissible / best-fit
+        configuration). Commanding still requires ``success``; offline studies may use this."""
+        if self.status not in ("ok", "stiffness_target_unreachable") or self.violations:
+            return False
+        res = self.residuals
+        return (res.get("equilibrium", math.inf) < EQUILIBRIUM_TOL and res.get("spring", math.inf) < SPRING_TOL
+                and bool(self.stiffness_eigenvalues[0] > 0.0))
+
+    def __init__(self, flat, success, status, reason, objective, preload, preload_range, spring_energy, targets,
+                 iterations, residuals, violations, reachable=None, range_source=None, achieved=None):
+        # positional and straight into the instance dict: keyword packing would cost more than
+        # the rest of the result (this is the solver's hot path)
+        d = self.__dict__
+        d["_flat"] = flat
+        d["success"] = success
+        d["status"] = status
+        d["reason"] = reason
+        d["objective"] = objective
+        d["preload"] = preload
+        d["preload_range"] = preload_range
+        d["spring_energy"] = spring_energy
+        d["targets"] = targets
+        d["iterations"] = iterations
+        d["residuals"] = residuals
+        d["violations"] = violations
+        d["_reachable"] = reachable
+        d["_range_source"] = range_source
+        if achieved is not None:
+            d["achieved"] = achieved
 
 
 class ForwardResult(_Result):
@@ -267,18 +359,28 @@ def _stroke_limits(params: VSMParams, limits: Limits, spring_stroke_limits) -> t
 # --------------------------------------------------------------------------------------------
 # the 1-D inverse problem
 # --------------------------------------------------------------------------------------------
+_PREDICT_GAP = 0.02   # the Taylor predictor is used for moves below this fraction of the chamber gap
+_PREDICT_GAP2 = _PREDICT_GAP ** 2
+_LEG_TOL = 1e-6       # per-leg Newton acceptance |step| <= this fraction of the gap: error ~1e-12 of the gap
+_LEG_TOL2 = _LEG_TOL ** 2
+
+
 class _Preload:
     """Pose and load fixed: everything as a function of the internal preload s [N].
 
-    Leg forces tau_i(s) = tp_i + s n_i, deflections q_i(s) = F^-1(tau_i) (inverse spring law, Newton
-    warm-started with the first-order predictor dq_i/ds = -n_i / k_i from the previous evaluation),
+    Leg forces tau_i(s) = tp_i + s n_i, deflections q_i(s) = F^-1(tau_i) (inverse spring law),
     spring stiffness k_i = -F'(q_i) and the second/third derivatives of F needed for dK/ds, d2K/ds2.
+    Each evaluation starts the per-leg Newton iteration from the second-order Taylor predictor
+    q + q' ds + q'' ds²/2 (q' = -n/k, q'' = n² F''/k³) of the previous evaluation for small moves,
+    else from the spring law's table estimate; one Newton pass usually converges (|step| <= tol of
+    the gap to the nearer chamber end, so the remaining error is ~tol² of the gap). The per-pose
+    geometry (j², H entries, n²) is computed once here and reused by every evaluation.
     """
 
     __slots__ = ("law", "lengths", "jac", "hess", "n", "tp", "q", "k", "f2", "f3", "tau", "s_prev", "evals",
-                 "tol", "which")
+                 "hist", "which", "_entry", "_consts", "_table", "_s_full")
 
-    def __init__(self, law: SpringLaw, lengths, jac, hess, n, tp, s0: float, which: int = 0):
+    def __init__(self, law: SpringLaw, lengths, jac, hess, n, tp, which: int = 0):
         self.law = law
         self.lengths = lengths
         self.jac = jac
@@ -286,154 +388,169 @@ class _Preload:
         self.n = n
         self.tp = tp
         self.evals = 0
-        self.tol = 1e-7  # relative to the gap to the nearer chamber end
         self.q = [0.0, 0.0, 0.0]
         self.k = [0.0, 0.0, 0.0]
         self.f2 = [0.0, 0.0, 0.0]
-        self.f3 = [0.0, 0.0, 0.0]
-        self.tau = [0.0, 0.0, 0.0]
+        self.f3 = self.tau = None  # stored by eval() only (created there)
+        self._consts = law.solver_constants
+        self._table = law.estimate_table
+        self.hist = None  # kvv records its evaluations here when set to a list
+        self.s_prev = None  # first evaluation: table start
+        self._s_full = None  # preload of the last eval() (tau and F3 are stored by eval() only)
+        self.select(which)
+
+    def select(self, which: int) -> None:
+        """Choose the entry of K that kvv() evaluates: 0 = pitch K_beta_beta, 2 = roll K_gamma_gamma
+        (builds kvv's per-leg constants (tp_i, n_i, j_i² n_i², j_i², H_i,vv))."""
+        col = 0 if which == 0 else 1
         self.which = which
-        self.s_prev = None  # first evaluation: cold (monotone) inverse spring law
+        (t0, t1, t2), (n0, n1, n2), (j0, j1, j2), (h0, h1, h2) = self.tp, self.n, self.jac, self.hess
+        j0, j1, j2 = j0[col] * j0[col], j1[col] * j1[col], j2[col] * j2[col]
+        self._entry = ((t0, n0, j0 * n0 * n0, j0, h0[which]), (t1, n1, j1 * n1 * n1, j1, h1[which]),
+                       (t2, n2, j2 * n2 * n2, j2, h2[which]))
 
     def eval(self, s: float):
-        """(q, tau, k, F2, F3) per leg at preload s; k = -dF/dq [N/m], F2, F3 = d2F/dq2, d3F/dq3."""
+        """(q, tau, k, F2, F3) per leg at preload s; k = -dF/dq [N/m], F2, F3 = d2F/dq2, d3F/dq3
+        (the leg solve of kvv, see there, storing every quantity; for the other objectives)."""
         self.evals += 1
-        law = self.law
-        kap = law.kappa
-        da, db, ca, cb = law.d_a, law.d_b, law.c_a, law.c_b
-        c2 = kap * (kap + 1.0)
-        c3 = c2 * (kap + 2.0)
-        tol = self.tol
-        cold = self.s_prev is None
-        ds = 0.0 if cold else s - self.s_prev
-        if not cold and ds == 0.0:
+        if s == self._s_full and s == self.s_prev:
             return self.q, self.tau, self.k, self.f2, self.f3
-        qs, ks, n, tp = self.q, self.k, self.n, self.tp
-        taus, f2s, f3s = self.tau, self.f2, self.f3
+        kap, mkap, da, db, ca, cb, c2, mc3 = self._consts
+        law = self.law
+        tol2 = _LEG_TOL2
+        prev = self.s_prev
+        if self.tau is None:
+            self.f3, self.tau = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        qs, ks, f2s, f3s, taus, n, tp = self.q, self.k, self.f2, self.f3, self.tau, self.n, self.tp
         for i in (0, 1, 2):
-            tau = tp[i] + s * n[i]
-            ia = ib = fa = fb = kk = step = 0.0
-            ok = False
-            if cold:
-                x = 0.0
-            else:
-                dq = n[i] / ks[i]
-                x = qs[i] - ds * dq + 0.5 * ds * ds * dq * dq * f2s[i] / ks[i]  # 2nd-order predictor
-            for _ in range(0 if cold else 8):
+            ni = n[i]
+            tau = tp[i] + s * ni
+            x = None
+            if prev is not None:
+                x = qs[i]
+                kp = ks[i]
+                dq = (s - prev) * ni / kp
+                g = da + x if da + x < db - x else db - x
+                if dq * dq < _PREDICT_GAP2 * g * g:
+                    x -= dq - 0.5 * dq * dq * f2s[i] / kp
+                else:
+                    x = None
+            if x is None:
+                x = law.deflection_estimate(tau)
+            for _ in range(8):
                 a = da + x
                 b = db - x
-                if a <= 0.0 or b <= 0.0:
-                    break
                 ia = 1.0 / a
                 ib = 1.0 / b
-                fa = ca * a ** -kap
-                fb = cb * b ** -kap
-                kk = kap * (fa * ia + fb * ib)
-                step = (fa - fb - tau) / kk
+                fa = ca * a ** mkap * ia
+                fb = cb * b ** mkap * ib
+                kk = kap * (fa + fb)
+                step = (fa * a - fb * b - tau) / kk
                 x += step
-                # quadratic convergence: remaining error ~ (step/gap)^2 * gap
-                if abs(step) <= tol * (a if a < b else b):
-                    ok = True
+                if step * step <= tol2 * a * b:
                     break
-            if not ok:  # predictor failed: robust monotone start
-                x = law.deflection(tau)
-                ia = 1.0 / (da + x)
-                ib = 1.0 / (db - x)
-                fa = ca * ia ** kap
-                fb = cb * ib ** kap
-                kk = kap * (fa * ia + fb * ib)
-                step = 0.0
-            fa2 = fa * ia * ia
-            fb2 = fb * ib * ib
-            f2 = c2 * (fa2 - fb2)
-            f3 = -c3 * (fa2 * ia + fb2 * ib)
-            # derivatives were taken before the last step: first-order update to x
-            qs[i] = x
+                if not -da < x < db:
+                    x, step, ia, ib, fa, fb, kk = self._safe_leg(tau)
+                    break
+            else:
+                x, step, ia, ib, fa, fb, kk = self._safe_leg(tau)
+            fa *= ia
+            fb *= ib
+            f2 = c2 * (fa - fb)
+            f3 = mc3 * (fa * ia + fb * ib)
+            qs[i] = x + 0.5 * f2 * step * step / kk  # Halley term, as in kvv
             ks[i] = kk - f2 * step
             f2s[i] = f2 + f3 * step
             f3s[i] = f3
             taus[i] = tau
-        self.s_prev = s
+        self.s_prev = self._s_full = s
         return qs, taus, ks, f2s, f3s
 
     def kvv(self, s: float):
         """(K_vv, dK_vv/ds, d2K_vv/ds2) at preload s for the entry chosen by ``self.which``
-        (0: pitch K_beta_beta, 2: roll K_gamma_gamma); the leg state is updated as in eval().
-        Fused copy of eval() + the K accumulation: this is the inverse solver's inner loop."""
+        (0: pitch K_beta_beta, 2: roll K_gamma_gamma); q, k, F2 are updated as in eval(), and
+        (s, K_vv, d1, d2) is appended to ``self.hist`` when that is a list.
+        Fused copy of eval() + the K accumulation with SpringLaw.deflection_estimate inlined: this
+        is the inverse solver's inner loop, so it is written for the interpreter (locals, one pass
+        per leg, no range checks on the good path: the starts lie inside the chamber range, and a
+        step that leaves it goes to the fallback)."""
         self.evals += 1
-        law = self.law
-        kap = law.kappa
-        da, db, ca, cb = law.d_a, law.d_b, law.c_a, law.c_b
-        c2 = kap * (kap + 1.0)
-        c3 = c2 * (kap + 2.0)
-        tol = self.tol
-        cold = self.s_prev is None
-        ds = 0.0 if cold else s - self.s_prev
-        qs, ks, f2s, f3s, taus = self.q, self.k, self.f2, self.f3, self.tau
-        n, tp = self.n, self.tp
-        col = 0 if self.which == 0 else 1
-        which = self.which
-        jac, hess = self.jac, self.hess
+        kap, mkap, da, db, ca, cb, c2, mc3 = self._consts
+        tab, tab_scale, tab_u0, tab_du, tab_last = self._table
+        tol2 = _LEG_TOL2
+        prev = self.s_prev
+        qs, ks, f2s = self.q, self.k, self.f2
         val = d1 = d2 = 0.0
-        for i in (0, 1, 2):
-            ni = n[i]
-            tau = tp[i] + s * ni
-            ia = ib = fa = fb = kk = step = 0.0
-            ok = False
-            iters = 0
-            x = 0.0
-            if not cold:
+        i = 0
+        for tpi, ni, jn2, j2, h in self._entry:
+            tau = tpi + s * ni
+            x = None
+            if prev is not None:
+                x = qs[i]
                 kp = ks[i]
-                x0 = qs[i]
-                dq = ds * ni / kp
-                # small moves: 2nd-order predictor + Newton; big jumps: the table start below
-                g0 = da + x0 if da + x0 < db - x0 else db - x0
-                if -0.8 * g0 < dq < 0.8 * g0:
-                    x = x0 - dq + 0.5 * dq * dq * f2s[i] / kp
-                    iters = 6
-            for _ in range(iters):
+                dq = (s - prev) * ni / kp
+                g = da + x if da + x < db - x else db - x  # gap to the nearer chamber end
+                if dq * dq < _PREDICT_GAP2 * g * g:  # small move: the predictor stays inside
+                    x -= dq - 0.5 * dq * dq * f2s[i] / kp
+                else:
+                    x = None
+            if x is None:  # the spring law's table (SpringLaw.deflection_estimate)
+                pos = (asinh(tau * tab_scale) - tab_u0) * tab_du
+                if 0.0 <= pos < tab_last:
+                    j = int(pos)
+                    t = pos - j
+                    e0, e1, e2, e3 = tab[j]
+                    x = e0 + t * (e1 + t * (e2 + t * e3))
+                else:
+                    x = self.law.deflection_safe(tau)
+            for _ in range(8):
                 a = da + x
                 b = db - x
-                if a <= 0.0 or b <= 0.0:
-                    break
                 ia = 1.0 / a
                 ib = 1.0 / b
-                fa = ca * a ** -kap
-                fb = cb * b ** -kap
-                kk = kap * (fa * ia + fb * ib)
-                step = (fa - fb - tau) / kk
+                fa = ca * a ** mkap * ia
+                fb = cb * b ** mkap * ib
+                kk = kap * (fa + fb)
+                step = (fa * a - fb * b - tau) / kk
                 x += step
-                lim = tol * (a if a < b else b)
-                if -lim <= step <= lim:
-                    ok = True
+                if step * step <= tol2 * a * b:
                     break
-            if not ok:
-                x = law.deflection(tau)
-                ia = 1.0 / (da + x)
-                ib = 1.0 / (db - x)
-                fa = ca * ia ** kap
-                fb = cb * ib ** kap
-                kk = kap * (fa * ia + fb * ib)
-                step = 0.0
-            fa2 = fa * ia * ia
-            fb2 = fb * ib * ib
-            f2 = c2 * (fa2 - fb2)
-            f3 = -c3 * (fa2 * ia + fb2 * ib)
+                if not -da < x < db:
+                    x, step, ia, ib, fa, fb, kk = self._safe_leg(tau)
+                    break
+            else:
+                x, step, ia, ib, fa, fb, kk = self._safe_leg(tau)
+            fa *= ia
+            fb *= ib
+            f2 = c2 * (fa - fb)
+            f3 = mc3 * (fa * ia + fb * ib)
+            # derivatives were taken before the last step: first-order update; the deflection
+            # gets the second-order (Halley) term, so it is at rounding level for _finish_inverse
             k = kk - f2 * step
+            qs[i] = x + 0.5 * f2 * step * step / kk
             f2 += f3 * step
-            qs[i] = x
             ks[i] = k
             f2s[i] = f2
-            f3s[i] = f3
-            taus[i] = tau
-            j = jac[i][col]
-            h = hess[i][which]
-            j2 = j * j
             val += j2 * k - tau * h
-            d1 += j2 * f2 * ni / k - ni * h
-            d2 -= j2 * ni * ni * (f3 * k + f2 * f2) / (k * k * k)
+            d1 += ni * (j2 * f2 / k - h)
+            d2 -= jn2 * (f3 * k + f2 * f2) / (k * k * k)
+            i += 1
         self.s_prev = s
+        self._s_full = None
+        if self.hist is not None:
+            self.hist.append((s, val, d1, d2))
         return val, d1, d2
+
+    def _safe_leg(self, tau: float):
+        """(q, 0, 1/a, 1/b, F_a/a, F_b/b, k) at the monotone inverse spring law q = F^-1(tau)
+        (fallback of kvv's Newton pass; a, b the chamber lengths, F_a, F_b the chamber forces)."""
+        kap, mkap, da, db, ca, cb = self._consts[:6]
+        x = self.law.deflection_safe(tau)
+        ia = 1.0 / (da + x)
+        ib = 1.0 / (db - x)
+        fa = ca * ia ** kap * ia
+        fb = cb * ib ** kap * ib
+        return x, 0.0, ia, ib, fa, fb, kap * (fa + fb)
 
     def both_entries(self, s: float):
         """((K_bb, d1, d2), (K_gg, d1, d2)) in one evaluation."""
@@ -468,26 +585,56 @@ class _Preload:
         return e, d1, d2
 
 
-def _newton_final(x: float, g: float, d1: float, d2: float, tol: float, lo: float, hi: float):
-    """x - g/d1 if that Newton step lands inside (lo, hi) and its predicted residual
-    |d2/2 (g/d1)^2| is below tol/10 (quadratic convergence), else None. The caller does not
-    evaluate there: the final configuration is computed and verified by _finish_inverse."""
+def _model_step(g: float, d1: float, d2: float):
+    """Step to the root of the local quadratic model g + d1 δ + d2 δ²/2 that lies in the Newton
+    direction (the root nearest 0, written without cancellation); the Newton step -g/d1 when the
+    model has no real root; None when d1 = 0."""
     if d1 == 0.0:
         return None
-    step = g / d1
-    if abs(0.5 * d2 * step * step) > 0.1 * tol:
+    disc = d1 * d1 - 2.0 * d2 * g
+    if disc <= 0.0:
+        return -g / d1
+    return -2.0 * g / (d1 + math.copysign(math.sqrt(disc), d1))
+
+
+def _final_step(x: float, g: float, d1: float, d2: float, tol: float, lo: float, hi: float, other=None):
+    """The point of a last step from x (residual g = value - target, derivatives d1, d2) if it
+    lands in [lo, hi] (any order) and its predicted residual is small, else None. The caller
+    does not evaluate there: the final configuration is computed and verified by _finish_inverse.
+
+    Without an earlier point: the Newton step if its predicted residual |d2/2 δ²| < tol/10. With
+    other = (s, d2) of an earlier evaluation also: the root of the quadratic model (_model_step)
+    corrected by one Newton step on the cubic term d3 δ³/6, d3 = (d2 - d2_other) / (x - s_other),
+    if |d3 δ³/6| < tol/20 (the finite-difference d3 is only an estimate: half the Newton margin)."""
+    if d1 == 0.0:
         return None
-    x_new = x - step
-    a, b = (lo, hi) if lo < hi else (hi, lo)
-    return x_new if a <= x_new <= b else None
+    step = -g / d1
+    if 0.5 * d2 * step * step > 0.1 * tol or 0.5 * d2 * step * step < -0.1 * tol:
+        if other is None or other[0] == x:
+            return None
+        disc = d1 * d1 - 2.0 * d2 * g  # _model_step, inline (hot path)
+        if disc > 0.0:
+            step = -2.0 * g / (d1 + math.copysign(math.sqrt(disc), d1))
+        cubic = (d2 - other[1]) / (x - other[0]) * step * step * step / 6.0
+        if cubic > 0.05 * tol or cubic < -0.05 * tol:
+            return None
+        slope = d1 + d2 * step
+        if slope * d1 <= 0.0:
+            return None
+        step -= cubic / slope
+    x_new = x + step
+    if lo < hi:
+        return x_new if lo <= x_new <= hi else None
+    return x_new if hi <= x_new <= lo else None
 
 
 def _rtsafe(fun, target: float, lo: float, hi: float, x: float, val: float, d1: float, tol_f: float,
-            max_iter: int = 60, d2: float = math.inf):
+            max_iter: int = 60, d2: float = math.inf, other=None):
     """Root of fun(x)[0] = target between lo (value < target) and hi (value > target), in any
-    order: Newton safeguarded by bisection, starting at x with known (val, d1, d2). fun returns
-    (value, d1, d2). Returns (x, value, iterations); value is nan when the last Newton step was
-    taken without evaluation (see _newton_final)."""
+    order: quadratic-model (then Newton) steps safeguarded by bisection, starting at x with known
+    (val, d1, d2); other = (s, d2) of an earlier evaluation (see _final_step). fun returns
+    (value, d1, d2). Returns (x, value, iterations); value is nan when the last step was taken
+    without evaluation (see _final_step)."""
     for it in range(1, max_iter + 1):
         g = val - target
         if abs(g) <= tol_f:
@@ -496,15 +643,19 @@ def _rtsafe(fun, target: float, lo: float, hi: float, x: float, val: float, d1: 
             lo = x
         else:
             hi = x
-        xf = _newton_final(x, g, d1, d2, tol_f, lo, hi)
+        xf = _final_step(x, g, d1, d2, tol_f, lo, hi, other)
         if xf is not None:
             return xf, math.nan, it
         a, b = (lo, hi) if lo < hi else (hi, lo)
-        x_new = x - g / d1 if d1 != 0.0 else math.nan
+        step = _model_step(g, d1, d2) if d2 != math.inf else None
+        x_new = x + step if step is not None else math.nan
         if not a < x_new < b:
-            x_new = 0.5 * (a + b)
+            x_new = x - g / d1 if d1 != 0.0 else math.nan
+            if not a < x_new < b:
+                x_new = 0.5 * (a + b)
         if abs(x_new - x) <= 1e-15 * max(1.0, abs(x)):
             return x_new, fun(x_new)[0], it
+        other = (x, d2)
         x = x_new
         val, d1, d2 = fun(x)
     return x, val, max_iter
@@ -555,7 +706,7 @@ def _weighted_fit_global(prob: _Preload, fun, targets, s_lo: float, s_hi: float,
     or at an end. Those candidates are found exactly, then refined by local descent from the best."""
     cands = [s_lo, s_hi, s_ref]
     for which, t in ((0, targets[0]), (2, targets[1])):
-        prob.which = which
+        prob.select(which)
         hist = []
 
         def kf(s):
@@ -638,11 +789,10 @@ def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:
 def _fail_inverse(objective, beta, gamma, f, status, reason, *, targets=None, reachable=None,
                   preload_range=(math.nan, math.nan), iterations=0, n=_NAN3, lengths=_NAN3) -> InverseResult:
     nan = math.nan
-    flat = [beta, gamma, f[0], f[1], *_NAN3, *_NAN3, *_NAN3, *lengths, *n] + [nan] * 24
-    return InverseResult(
-        flat, success=False, status=status, reason=reason, objective=objective, preload=nan,
-        preload_range=tuple(preload_range), spring_energy=nan, targets=dict(targets or {}), achieved={},
-        _reachable=dict(reachable or {}), iterations=iterations, residuals={}, violations=())
+    flat = [beta, gamma, f[0], f[1], *_NAN3, *_NAN3, *_NAN3, *lengths, *n]
+    flat += [nan] * (InverseResult._FLAT_SIZE - len(flat))
+    return InverseResult(flat, False, status, reason, objective, nan, tuple(preload_range), nan, dict(targets or {}),
+                         iterations, {}, (), reachable=dict(reachable or {}), achieved={})
 
 
 def _infer_objective(objective, pitch_stiffness, roll_stiffness, preload) -> str:
@@ -680,15 +830,18 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
 
     Failure codes: 'pose_outside_workspace', 'singular_pose', 'infeasible_limits',
     'stiffness_target_unreachable', 'preload_outside_range', 'unstable_equilibrium',
-    'no_convergence'. On 'stiffness_target_unreachable' the nearest admissible configuration is
-    returned (success False): callers must check ``success`` before commanding it.
+    'no_convergence'. On 'stiffness_target_unreachable' the nearest admissible configuration
+    (weighted_fit: the best fit; a target counts as unreachable when it lies outside its own
+    reachable range, see the module docstring) is returned with the reachable ranges in
+    ``reason`` and ``reachable_range`` (success False, configuration_valid True): callers must
+    check ``success`` before commanding it.
     """
     beta, gamma = _pose(pose)
     f = _vec(external_torque, 2, "external_torque", "Nm")
     objective = _infer_objective(objective, pitch_stiffness, roll_stiffness, preload)
-    t_pitch = _finite_or_none(pitch_stiffness, "pitch_stiffness", positive=True)
-    t_roll = _finite_or_none(roll_stiffness, "roll_stiffness", positive=True)
-    s_given = _finite_or_none(preload, "preload")
+    t_pitch = None if pitch_stiffness is None else _finite_or_none(pitch_stiffness, "pitch_stiffness", True)
+    t_roll = None if roll_stiffness is None else _finite_or_none(roll_stiffness, "roll_stiffness", True)
+    s_given = None if preload is None else _finite_or_none(preload, "preload")
     targets: dict = {}
     if objective == "pitch_stiffness":
         if t_pitch is None:
@@ -716,11 +869,15 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     else:
         s_ref = _finite_or_none(warm_start, "warm_start")
     lim = params.limits if limits is None else limits
-    stroke = _stroke_limits(params, lim, spring_stroke_limits)
-
-    bad_pose = _pose_violation(lim, beta, gamma)
-    if bad_pose:
-        return _fail_inverse(objective, beta, gamma, f, "pose_outside_workspace", bad_pose, targets=targets)
+    if spring_stroke_limits is None:
+        stroke = float(lim.max_spring_stroke)
+        stroke = (stroke, stroke, stroke)
+    else:
+        stroke = _stroke_limits(params, lim, spring_stroke_limits)
+    (b0, b1), (g0, g1) = lim.pitch_range, lim.roll_range
+    if not (b0 <= beta <= b1 and g0 <= gamma <= g1):
+        return _fail_inverse(objective, beta, gamma, f, "pose_outside_workspace", _pose_violation(lim, beta, gamma),
+                             targets=targets)
 
     law: SpringLaw = params.spring.law
     lengths, jac, hess = leg_geometry_scalar(params, beta, gamma)
@@ -742,64 +899,25 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     n = (n0 / nn, n1 / nn, n2 / nn)
     y0 = (m22 * f[0] - m12 * f[1]) / det
     y1 = (m11 * f[1] - m12 * f[0]) / det
-    tp = tuple(jb * y0 + jg * y1 for jb, jg in jac)
+    tp = (jb0 * y0 + jg0 * y1, jb1 * y0 + jg1 * y1, jb2 * y0 + jg2 * y1)
 
     # admissible preload interval from every per-leg limit (exact)
-    fixed = _fixed_bounds(law, float(lim.max_chamber_pressure), stroke)
-    s_lo, s_hi = -math.inf, math.inf
-    lo_why = hi_why = ""
-    fmax = float(lim.max_leg_force)
-    amin, amax = lim.actuator_bounds
-    for i in range(3):
-        leg = i + 1
-        q_lo, why_qlo, f_at_qlo, q_hi, why_qhi, f_at_qhi = fixed[i]
-        if lengths[i] - amax[i] > q_lo:
-            q_lo, why_qlo, f_at_qlo = lengths[i] - amax[i], "actuator maximum length", None
-        if lengths[i] - amin[i] < q_hi:
-            q_hi, why_qhi, f_at_qhi = lengths[i] - amin[i], "actuator minimum length", None
-        if q_lo >= q_hi:
-            return _fail_inverse(
-                objective, beta, gamma, f, "infeasible_limits",
-                f"leg {leg}: no spring deflection is admissible at this pose ({why_qlo} needs q_f >= {q_lo:.6g} m, "
-                f"{why_qhi} needs q_f <= {q_hi:.6g} m)", targets=targets, lengths=lengths, n=n)
-        t_lo, why_tlo = law.force(q_hi) if f_at_qhi is None else f_at_qhi, why_qhi
-        t_hi, why_thi = law.force(q_lo) if f_at_qlo is None else f_at_qlo, why_qlo
-        if -fmax > t_lo:
-            t_lo, why_tlo = -fmax, "leg force limit"
-        if fmax < t_hi:
-            t_hi, why_thi = fmax, "leg force limit"
-        ni = n[i]
-        if abs(ni) < 1e-12:
-            if not t_lo <= tp[i] <= t_hi:
-                return _fail_inverse(objective, beta, gamma, f, "infeasible_limits",
-                                     f"leg {leg}: force {tp[i]:.6g} N is fixed by the load and violates the "
-                                     f"{why_tlo if tp[i] < t_lo else why_thi}", targets=targets, lengths=lengths, n=n)
-            continue
-        a = (t_lo - tp[i]) / ni
-        b = (t_hi - tp[i]) / ni
-        wa, wb = why_tlo, why_thi
-        if ni < 0.0:
-            a, b, wa, wb = b, a, wb, wa
-        if a > s_lo:
-            s_lo, lo_why = a, f"leg {leg} {wa}"
-        if b < s_hi:
-            s_hi, hi_why = b, f"leg {leg} {wb}"
-    if s_lo > s_hi:
-        return _fail_inverse(
-            objective, beta, gamma, f, "infeasible_limits",
-            f"no internal preload satisfies all limits under this load: {lo_why} needs s >= {s_lo:.6g} N, "
-            f"{hi_why} needs s <= {s_hi:.6g} N", targets=targets, lengths=lengths, n=n,
-            preload_range=(s_lo, s_hi))
+    table = _limit_table(law, lim, stroke)
+    bounds = _preload_interval(table, lengths, n, tp)
+    if bounds[0] is None:
+        return _fail_inverse(objective, beta, gamma, f, "infeasible_limits", bounds[1], targets=targets,
+                             lengths=lengths, n=n, preload_range=bounds[2])
+    s_lo, s_hi = bounds
 
     s_ref_c = min(max(s_ref, s_lo), s_hi)
-    prob = _Preload(law, lengths, jac, hess, n, tp, s_ref_c)
+    fit_unreachable = None
+    prob = _Preload(law, lengths, jac, hess, n, tp, 2 if objective == "roll_stiffness" else 0)
     reachable: dict = {}
     status, reason = "ok", ""
 
     if objective in ("pitch_stiffness", "roll_stiffness"):
-        prob.which = 0 if objective == "pitch_stiffness" else 2
         t = t_pitch if prob.which == 0 else t_roll
-        s, ok, rng = _solve_stiffness_target(prob.kvv, t, s_lo, s_hi, s_ref_c, False)
+        s, ok, rng = _solve_stiffness_target(prob, t, s_lo, s_hi, s_ref_c, False)
         if rng is not None:
             reachable[objective] = rng
         if not ok:
@@ -817,6 +935,17 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
 
         s = (_minimize_local(fun, s_lo, s_hi, s_ref_c) if warm_start is not None
              else _weighted_fit_global(prob, fun, (t_pitch, t_roll), s_lo, s_hi, s_ref_c))
+        # each weighted target must lie in its own reachable range (see _fit_targets_unreachable)
+        unmet = _fit_targets_unreachable(prob, ((t_pitch, w0), (t_roll, w1)), s, s_lo, s_hi)
+        if unmet:
+            src = (law, lengths, jac, hess, n, tp, s_lo, s_hi)
+            for name, which in (("pitch_stiffness", 0), ("roll_stiffness", 2)):
+                reachable[name] = _range_of(src, which)
+            # reported only if the best fit is otherwise a valid configuration (checked by the finish)
+            fit_unreachable = "; ".join(
+                f"{name.replace('_', ' ')} target {targets[name]:.6g} Nm/rad is outside its reachable range "
+                f"[{reachable[name][0]:.6g}, {reachable[name][1]:.6g}] Nm/rad" for name in unmet)
+            fit_unreachable += " at this pose and load; best weighted fit returned"
     elif objective == "min_energy":
         s = (_minimize_local(prob.energy, s_lo, s_hi, s_ref_c) if warm_start is not None
              else _minimize_1d(prob.energy, s_lo, s_hi, s_ref_c)[0])
@@ -829,14 +958,86 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
             reason = f"preload {s:.6g} N outside the admissible range [{s_lo:.6g}, {s_hi:.6g}] N"
             s = min(max(s, s_lo), s_hi)
     iterations = prob.evals
-    return _finish_inverse(params, lim, stroke, objective, beta, gamma, f, prob, s, (s_lo, s_hi), targets,
-                           reachable, status, reason, iterations, report_range)
+    return _finish_inverse(table, stroke, objective, beta, gamma, f, prob, s, (s_lo, s_hi), targets,
+                           reachable, status, reason, iterations, report_range, fit_unreachable)
+
+
+def _fit_targets_unreachable(prob: _Preload, targets, s: float, s_lo: float, s_hi: float) -> list:
+    """Names of the weighted-fit targets that lie outside their own reachable range.
+
+    Rule: with pose and load fixed one preload s remains, so the pitch and roll targets can in
+    general not both be met; the weighted fit is then a compromise and succeeds. A target counts
+    as reachable when it lies within the range of its own stiffness over the admissible preloads,
+    min K_vv <= t_v <= max K_vv on [s_lo, s_hi] (1e-6 relative tolerance, as the single-target
+    objectives); targets with weight 0 are not checked. targets: ((t_pitch, w_pitch), (t_roll, w_roll)).
+    Cheap: an axis the fit meets within the tolerance is reachable without further work; the others
+    are decided from the fit preload by convexity (_target_reachable), typically 0-2 evaluations.
+    """
+    out = []
+    at_fit = prob.both_entries(s)  # (K, dK/ds, d2K/ds2) of pitch and roll at the fit
+    for (t, w), which, name, here in zip(targets, (0, 2), ("pitch_stiffness", "roll_stiffness"), at_fit):
+        tol = 1e3 * TARGET_RTOL * max(1.0, t)
+        if w > 0.0 and abs(here[0] - t) > tol and not _target_reachable(prob, which, t, s, s_lo, s_hi, tol, here):
+            out.append(name)
+    return out
+
+
+def _target_reachable(prob: _Preload, which: int, t: float, s: float, s_lo: float, s_hi: float,
+                      tol: float, here, max_iter: int = 60) -> bool:
+    """Whether K_vv (which: 0 pitch, 2 roll) reaches t within tol somewhere on [s_lo, s_hi],
+    decided from preload s where here = (K_vv, dK_vv/ds, d2K_vv/ds2). K_vv is convex in s, so its
+    tangent at any point is a lower bound:
+      K(s) < t: the maximum lies at an end; an end whose tangent value reaches t proves it,
+          else the ends are evaluated.
+      K(s) > t: a tangent that stays above t over the whole interval proves unreachable; else a
+          probe at the root of the quadratic model (beyond the Newton point, which never crosses
+          the root of a convex function from above), moved halfway towards the model's minimum,
+          either finds K <= t (reachable) or becomes the next iterate; a Newton step that passes
+          the minimum above t proves unreachable.
+    """
+    prob.select(which)
+    fun = prob.kvv
+    v, d1, d2 = here
+    if abs(v - t) <= tol:
+        return True
+    if v < t:
+        if v + d1 * (s_lo - s) >= t - tol or v + d1 * (s_hi - s) >= t - tol:
+            return True
+        return fun(s_hi)[0] >= t - tol or fun(s_lo)[0] >= t - tol
+    for _ in range(max_iter):
+        if d1 == 0.0 or v + d1 * ((s_lo if d1 > 0.0 else s_hi) - s) > t + tol:
+            return False
+        x_n = min(max(s - (v - t) / d1, s_lo), s_hi)
+        step = _model_step(v - t, d1, d2)
+        x_p = s + step if step is not None else x_n
+        if d2 > 0.0:  # deeper into the sublevel set: halfway from the model's root to its minimum
+            x_p += _PROBE_TOWARD_MIN * (s - d1 / d2 - x_p)
+        if (x_p - x_n) * (x_n - s) < 0.0:  # the probe never stops short of the Newton point
+            x_p = x_n
+        x_p = min(max(x_p, s_lo), s_hi)
+        if x_p == s:
+            return False  # at the downhill end, above t
+        v_p, d1_p, d2_p = fun(x_p)
+        if v_p <= t + tol:
+            return True
+        if d1_p * d1 > 0.0:  # still descending towards t: continue from the probe
+            s, v, d1, d2 = x_p, v_p, d1_p, d2_p
+            continue
+        if x_p == x_n:  # the Newton step passed the minimum while above t: min K > t
+            return False
+        v_n, d1_n, d2_n = fun(x_n)  # the probe overshot the minimum: the safe Newton point
+        if v_n <= t + tol:
+            return True
+        if d1_n * d1 <= 0.0:
+            return False
+        s, v, d1, d2 = x_n, v_n, d1_n, d2_n
+    return False
 
 
 def _range_of(src, which: int) -> tuple[float, float]:
     """(min, max) of K_vv (which = 0: pitch, 2: roll) over the admissible preloads (lazy range)."""
     law, lengths, jac, hess, n, tp, s_lo, s_hi = src
-    prob = _Preload(law, lengths, jac, hess, n, tp, s_lo, which)
+    prob = _Preload(law, lengths, jac, hess, n, tp, which)
     fun = prob.kvv
     hist = []
 
@@ -850,43 +1051,155 @@ def _range_of(src, which: int) -> tuple[float, float]:
     return (min(k_min, lo_v[0], hi_v[0]), max(lo_v[0], hi_v[0]))
 
 
-_FIXED_BOUNDS: dict = {}
+class _LimitTable:
+    """Everything the inverse solver needs from the limits, as plain floats, computed once per
+    (spring law, limits, spring stroke limits) and cached (_limit_table):
+
+    legs: per leg (q_lo, why, tau_hi, why, q_hi, why, tau_lo, why): the deflection bounds [m] from
+        the chamber pressure and spring stroke limits and the force bounds [N] from those (F is
+        decreasing: tau_hi = F(q_lo), tau_lo = F(q_hi)) and the leg force limit; bounds: the same
+        without the reasons;
+    amin, amax: actuator range [m] per leg (the pose-dependent bound on q_f = l - q_a);
+    check, force_max, chamber_force_max: the bounds of the final re-check widened by LIMIT_SLACK:
+        per leg (q_a min, q_a max, |q_f| max) [m], |τ| max [N], chamber force A p max [N].
+    """
+
+    __slots__ = ("law", "lim", "stroke", "legs", "bounds", "amin", "amax", "check", "force_max",
+                 "chamber_force_max")
+
+    def __init__(self, law: SpringLaw, lim: Limits, stroke: tuple):
+        self.law = law
+        self.lim = lim
+        self.stroke = stroke
+        p_max = float(lim.max_chamber_pressure)
+        fmax = float(lim.max_leg_force)
+        q_plo, q_phi = law.deflection_for_pressure(p_max)
+        legs = []
+        for st in stroke:
+            q_lo, why_qlo = (q_plo, "chamber pressure limit") if q_plo >= -st else (-st, "spring stroke limit")
+            q_hi, why_qhi = (q_phi, "chamber pressure limit") if q_phi <= st else (st, "spring stroke limit")
+            t_hi, why_thi = law.force(q_lo), why_qlo
+            t_lo, why_tlo = law.force(q_hi), why_qhi
+            if fmax < t_hi:
+                t_hi, why_thi = fmax, "leg force limit"
+            if -fmax > t_lo:
+                t_lo, why_tlo = -fmax, "leg force limit"
+            legs.append((q_lo, why_qlo, t_hi, why_thi, q_hi, why_qhi, t_lo, why_tlo))
+        self.legs = tuple(legs)
+        self.bounds = tuple((q_lo, t_hi, q_hi, t_lo) for q_lo, _, t_hi, _, q_hi, _, t_lo, _ in legs)
+        self.amin, self.amax = lim.actuator_bounds
+        lo_s, hi_s = 1.0 - LIMIT_SLACK, 1.0 + LIMIT_SLACK
+        self.check = tuple((lo * lo_s, hi * hi_s, st * hi_s) for lo, hi, st in zip(self.amin, self.amax, stroke))
+        self.force_max = fmax * hi_s
+        self.chamber_force_max = p_max * hi_s * law.area
 
 
-def _fixed_bounds(law: SpringLaw, p_max: float, stroke: tuple) -> tuple:
-    """Per leg (q_lo, why, F(q_lo), q_hi, why, F(q_hi)) from the pose-independent limits (chamber
-    pressure, spring stroke); cached per spring law and limits."""
-    key = (id(law), p_max, stroke)
-    hit = _FIXED_BOUNDS.get(key)
-    if hit is not None and hit[0] is law:
-        return hit[1]
-    q_plo, q_phi = law.deflection_for_pressure(p_max)
-    out = []
-    for s in stroke:
-        q_lo, why_lo = (q_plo, "chamber pressure limit") if q_plo >= -s else (-s, "spring stroke limit")
-        q_hi, why_hi = (q_phi, "chamber pressure limit") if q_phi <= s else (s, "spring stroke limit")
-        out.append((q_lo, why_lo, law.force(q_lo), q_hi, why_hi, law.force(q_hi)))
-    if len(_FIXED_BOUNDS) > 64:
-        _FIXED_BOUNDS.clear()
-    _FIXED_BOUNDS[key] = (law, tuple(out))
-    return tuple(out)
+_LIMIT_TABLES: dict = {}
 
 
-def _solve_stiffness_target(fun, t: float, s_lo: float, s_hi: float, s0: float, report_range: bool):
-    """Preload s with K_vv(s) = t, K_vv convex in s (fun returns K, dK/ds, d2K/ds2).
+def _limit_table(law: SpringLaw, lim: Limits, stroke: tuple) -> _LimitTable:
+    """The cached _LimitTable (identity of law and limits checked: ids may be reused)."""
+    key = id(lim)
+    table = _LIMIT_TABLES.get(key)
+    if table is not None and table.law is law and table.lim is lim and table.stroke == stroke:
+        return table
+    key = (key, id(law), stroke)  # other stroke limits with the same limits: second level
+    table = _LIMIT_TABLES.get(key)
+    if table is None or table.law is not law or table.lim is not lim:
+        if len(_LIMIT_TABLES) > 64:
+            _LIMIT_TABLES.clear()
+        table = _LimitTable(law, lim, stroke)
+        _LIMIT_TABLES[key] = table
+        first = _LIMIT_TABLES.get(id(lim))
+        if first is None or first.lim is not lim:
+            _LIMIT_TABLES[id(lim)] = table
+    return table
+
+
+def _preload_interval(table: _LimitTable, lengths, n, tp) -> tuple:
+    """Admissible preload interval (s_lo, s_hi) [N] at this pose and load: every per-leg limit
+    (actuator range, spring stroke, chamber pressure, leg force) bounds the leg force
+    tau_i = tp_i + s n_i, hence s (exact). On infeasibility (None, reason, (s_lo, s_hi)).
+    Fast path for the common case (no actuator bound tighter than the spring's, no leg outside
+    the kernel); everything else, and the reasons, in _preload_interval_explained."""
+    amin, amax = table.amin, table.amax
+    s_lo, s_hi = -math.inf, math.inf
+    i = 0
+    for q_lo, t_hi, q_hi, t_lo in table.bounds:
+        ni = n[i]
+        if lengths[i] - amax[i] > q_lo or lengths[i] - amin[i] < q_hi or -1e-12 < ni < 1e-12:
+            return _preload_interval_explained(table, lengths, n, tp)
+        a = (t_lo - tp[i]) / ni
+        b = (t_hi - tp[i]) / ni
+        if ni < 0.0:
+            a, b = b, a
+        if a > s_lo:
+            s_lo = a
+        if b < s_hi:
+            s_hi = b
+        i += 1
+    if s_lo > s_hi:
+        return _preload_interval_explained(table, lengths, n, tp)
+    return s_lo, s_hi
+
+
+def _preload_interval_explained(table: _LimitTable, lengths, n, tp) -> tuple:
+    """_preload_interval with every case and the binding limit named (see there)."""
+    law = table.law
+    amin, amax = table.amin, table.amax
+    s_lo, s_hi = -math.inf, math.inf
+    lo_leg = hi_leg = 0
+    lo_why = hi_why = ""
+    for i, (q_lo, why_qlo, t_hi, why_thi, q_hi, why_qhi, t_lo, why_tlo) in enumerate(table.legs):
+        # the actuator range bounds q_f = l - q_a (pose dependent)
+        q_act_lo = lengths[i] - amax[i]
+        q_act_hi = lengths[i] - amin[i]
+        if q_act_lo > q_lo or q_act_hi < q_hi:
+            if q_act_lo > q_lo:
+                q_lo, why_qlo = q_act_lo, "actuator maximum length"
+            if q_act_hi < q_hi:
+                q_hi, why_qhi = q_act_hi, "actuator minimum length"
+            if q_lo >= q_hi:
+                return None, (f"leg {i + 1}: no spring deflection is admissible at this pose ({why_qlo} needs "
+                              f"q_f >= {q_lo:.6g} m, {why_qhi} needs q_f <= {q_hi:.6g} m)"), (math.nan, math.nan)
+            if why_qlo == "actuator maximum length":
+                force = law.force(q_lo)
+                if force < t_hi:
+                    t_hi, why_thi = force, why_qlo
+            if why_qhi == "actuator minimum length":
+                force = law.force(q_hi)
+                if force > t_lo:
+                    t_lo, why_tlo = force, why_qhi
+        ni = n[i]
+        if -1e-12 < ni < 1e-12:
+            if not t_lo <= tp[i] <= t_hi:
+                return None, (f"leg {i + 1}: force {tp[i]:.6g} N is fixed by the load and violates the "
+                              f"{why_tlo if tp[i] < t_lo else why_thi}"), (math.nan, math.nan)
+            continue
+        a = (t_lo - tp[i]) / ni
+        b = (t_hi - tp[i]) / ni
+        wa, wb = why_tlo, why_thi
+        if ni < 0.0:
+            a, b, wa, wb = b, a, wb, wa
+        if a > s_lo:
+            s_lo, lo_leg, lo_why = a, i, wa
+        if b < s_hi:
+            s_hi, hi_leg, hi_why = b, i, wb
+    if s_lo > s_hi:
+        return None, (f"no internal preload satisfies all limits under this load: leg {lo_leg + 1} {lo_why} needs "
+                      f"s >= {s_lo:.6g} N, leg {hi_leg + 1} {hi_why} needs s <= {s_hi:.6g} N"), (s_lo, s_hi)
+    return s_lo, s_hi
+
+
+def _solve_stiffness_target(prob: _Preload, t: float, s_lo: float, s_hi: float, s0: float, report_range: bool):
+    """Preload s with K_vv(s) = t, K_vv = prob.kvv convex in s (returns K, dK/ds, d2K/ds2).
 
     Returns (s, reached, range or None). Branch rule: the root on the side of the minimum where s0
     lies (tie: the positive side); if that side cannot reach t within [s_lo, s_hi], the other side.
     """
     tol = TARGET_RTOL * max(1.0, abs(t))
-    hist = []
-    raw_fun = fun
-
-    def fun(s):
-        r = raw_fun(s)
-        hist.append((s, r[0], r[1], r[2]))
-        return r
-
+    hist = prob.hist = []  # every evaluation, for _convex_min
+    fun = prob.kvv
     k0, d1, d2 = fun(s0)
     cache = {}
 
@@ -902,17 +1215,18 @@ def _solve_stiffness_target(fun, t: float, s_lo: float, s_hi: float, s0: float, 
     elif k0 > t:
         # outside the sublevel set: Newton downhill converges monotonically on a convex function;
         # passing the minimum (slope sign flip) or reaching an end above t proves t < min K.
-        k, dk = k0, d1
+        k, dk, dd = k0, d1, d2
         for _ in range(100):
             if dk == 0.0:
                 break
             s_new = s - (k - t) / dk
             if s_new <= s_lo or s_new >= s_hi:
                 side = 1 if s_new >= s_hi else -1
-                kb, db_, _ = end(side)
+                kb, db_, ddb = end(side)
                 if kb > t:
                     break
-                s, _, _ = _rtsafe(fun, t, s_hi if side > 0 else s_lo, s, s_hi if side > 0 else s_lo, kb, db_, tol)
+                s, _, _ = _rtsafe(fun, t, s_hi if side > 0 else s_lo, s, s_hi if side > 0 else s_lo, kb, db_, tol,
+                                  d2=ddb, other=(s, dd))
                 ok = True
                 break
             k_new, dk_new, d2_new = fun(s_new)
@@ -920,17 +1234,17 @@ def _solve_stiffness_target(fun, t: float, s_lo: float, s_hi: float, s0: float, 
                 s, ok = s_new, True
                 break
             if k_new < t:  # crossed (rounding or weak non-convexity): bracketed finish
-                s, _, _ = _rtsafe(fun, t, s_new, s, s_new, k_new, dk_new, tol, d2=d2_new)
+                s, _, _ = _rtsafe(fun, t, s_new, s, s_new, k_new, dk_new, tol, d2=d2_new, other=(s, dd))
                 ok = True
                 break
             if dk_new * dk < 0.0:  # passed the minimum while still above t
                 s = s_new
                 break
-            xf = _newton_final(s_new, k_new - t, dk_new, d2_new, tol, s_new, s_lo if dk_new > 0.0 else s_hi)
+            xf = _final_step(s_new, k_new - t, dk_new, d2_new, tol, s_new, s_lo if dk_new > 0.0 else s_hi, (s, dd))
             if xf is not None:
                 s, ok = xf, True
                 break
-            s, k, dk = s_new, k_new, dk_new
+            s, k, dk, dd = s_new, k_new, dk_new, d2_new
     else:
         # inside the sublevel set: step towards the chosen side (quadratic model) until t is
         # exceeded, then finish inside the bracket.
@@ -955,10 +1269,10 @@ def _solve_stiffness_target(fun, t: float, s_lo: float, s_hi: float, s0: float, 
                     s, ok = x, True
                     break
                 if kx >= t:
-                    s, _, _ = _rtsafe(fun, t, s_in, x, x, kx, gx1, tol, d2=gx2)
+                    s, _, _ = _rtsafe(fun, t, s_in, x, x, kx, gx1, tol, d2=gx2, other=(s_in, g2))
                     ok = True
                     break
-                xf = _newton_final(x, kx - t, gx1, gx2, tol, x, s_end)
+                xf = _final_step(x, kx - t, gx1, gx2, tol, x, s_end, (s_in, g2))
                 if xf is not None:
                     s, ok = xf, True
                     break
@@ -1047,72 +1361,77 @@ def _limit_check(lim: Limits, q_a, q_f, taus, pressures, stroke) -> tuple:
     return tuple(out)
 
 
-def _finish_inverse(params, lim, stroke, objective, beta, gamma, f, prob: _Preload, s, s_range, targets,
-                    reachable, status, reason, iterations, report_range=True) -> InverseResult:
+def _finish_inverse(table: _LimitTable, stroke, objective, beta, gamma, f, prob: _Preload, s, s_range, targets,
+                    reachable, status, reason, iterations, report_range=True,
+                    fit_unreachable: str | None = None) -> InverseResult:
+    """The configuration at preload s, computed exactly and verified: deflections solved to rounding
+    level (Taylor predictor from the last evaluation, Newton), forces, pressures, energy and K from
+    them; residuals, every limit, stability and the stiffness target checked. fit_unreachable:
+    the weighted fit's unreachable-target reason, reported when the configuration passes the checks
+    (a limit violation, non-convergence or instability is the more basic failure)."""
     law = prob.law
     n, tp, lengths, jac, hess = prob.n, prob.tp, prob.lengths, prob.jac, prob.hess
-    range_source = (law, lengths, jac, hess, n, tp, s_range[0], s_range[1]) if report_range else None
-    kap = law.kappa
-    da, db, ca, cb, p0a, p0b = law.d_a, law.d_b, law.c_a, law.c_b, law.p0_a, law.p0_b
+    kap, mkap, da, db, ca, cb = prob._consts[:6]
+    prev = prob.s_prev
+    qs, ks, f2s = prob.q, prob.k, prob.f2
+    check, force_max, chamber_max = table.check, table.force_max, table.chamber_force_max
     q_f = [0.0, 0.0, 0.0]
     q_a = [0.0, 0.0, 0.0]
     taus = [0.0, 0.0, 0.0]
-    pressures = [0.0] * 6
-    res_spring = res_kin = 0.0
-    energy = 0.0
-    a11 = a12 = a22 = p11 = p12 = p22 = fb_ = fg_ = 0.0
-    k1 = kap - 1.0
-    inv_area = 1.0 / law.area
-    e0 = ca * law._e_a0 + cb * law._e_b0
-    warm = prob.s_prev is not None
-    ds = s - prob.s_prev if warm else 0.0
-    tol = prob.tol
+    f_a = [0.0, 0.0, 0.0]  # chamber forces c a^-kappa = A p [N]
+    f_b = [0.0, 0.0, 0.0]
+    res_spring = energy = 0.0
+    a11 = a12 = a22 = p11 = p12 = p22 = t_b = t_g = 0.0
+    within = True
     for i in (0, 1, 2):
         ni = n[i]
         tau_req = tp[i] + s * ni
-        # deflection for the final preload: predictor from the last evaluation, then Newton
-        x = 0.0
-        ok = False
-        if warm and ds == 0.0:
-            x = prob.q[i]  # converged at this preload by the last evaluation
-            ok = True
-        elif warm:
-            kp = prob.k[i]
-            dq = ni / kp
-            x = prob.q[i] - ds * dq + 0.5 * ds * ds * dq * dq * prob.f2[i] / kp
-            for _ in range(8):
-                a = da + x
-                b = db - x
-                if a <= 0.0 or b <= 0.0:
-                    break
-                fa = ca * a ** -kap
-                fb = cb * b ** -kap
-                step = (fa - fb - tau_req) / (kap * (fa / a + fb / b))
-                x += step
-                if abs(step) <= tol * (a if a < b else b):
-                    ok = True
-                    break
-        if not ok:
-            x = law.deflection(tau_req)
-        # exact spring state at the final deflection
-        a = da + x
-        b = db - x
-        fa = ca * a ** -kap
-        fb = cb * b ** -kap
+        x = qs[i]
+        if prev is None:
+            x = law.deflection_estimate(tau_req)
+        elif s != prev:
+            kp = ks[i]
+            dq = (s - prev) * ni / kp
+            g = da + x if da + x < db - x else db - x
+            if dq * dq < _PREDICT_GAP2 * g * g:
+                x -= dq - 0.5 * dq * dq * f2s[i] / kp
+            else:
+                x = law.deflection_estimate(tau_req)
+        converged = False
+        for _ in range(8):
+            a = da + x
+            b = db - x
+            fa = ca * a ** mkap
+            fb = cb * b ** mkap
+            r = fa - fb - tau_req
+            tol_r = _FORCE_RTOL * (fa + fb)
+            if -tol_r <= r <= tol_r:
+                converged = True
+                break
+            x += r / (kap * (fa / a + fb / b))  # Newton (F' = -k)
+            if not -da < x < db:
+                break
+        if not converged:  # the monotone inverse
+            x = law.deflection_safe(tau_req)
+            a = da + x
+            b = db - x
+            fa = ca * a ** mkap
+            fb = cb * b ** mkap
+            r = fa - fb - tau_req
+        # the state of the final pass as computed (no extrapolation)
         tau = fa - fb
         k = kap * (fa / a + fb / b)
+        qa = lengths[i] - x
         q_f[i] = x
+        q_a[i] = qa
         taus[i] = tau
-        q_a[i] = lengths[i] - x
-        r = abs(lengths[i] - q_a[i] - x)
-        if r > res_kin:
-            res_kin = r
-        r = abs(tau - tau_req)
+        f_a[i] = fa
+        f_b[i] = fb
+        if r < 0.0:
+            r = -r
         if r > res_spring:
             res_spring = r
-        pressures[2 * i] = fa * inv_area      # c_a a^-kappa = A p_a
-        pressures[2 * i + 1] = fb * inv_area
-        energy += fa * a + fb * b             # c a^(1-kappa) terms of e(q)
+        energy += fa * a + fb * b  # the c a^(1-kappa) terms of e(q)
         jb, jg = jac[i]
         hbb, hbg, hgg = hess[i]
         a11 -= tau * hbb
@@ -1121,20 +1440,30 @@ def _finish_inverse(params, lim, stroke, objective, beta, gamma, f, prob: _Prelo
         p11 += k * jb * jb
         p12 += k * jb * jg
         p22 += k * jg * jg
-        fb_ += tau * jb
-        fg_ += tau * jg
-    energy = (energy - 3.0 * e0) / k1
+        t_b += tau * jb
+        t_g += tau * jg
+        qa_min, qa_max, qf_max = check[i]
+        if not (qa_min <= qa <= qa_max and -qf_max <= x <= qf_max and -force_max <= tau <= force_max
+                and fa <= chamber_max and fb <= chamber_max):
+            within = False
+    energy = (energy - 3.0 * (ca * law._e_a0 + cb * law._e_b0)) / (kap - 1.0)
+    res_kin = max(abs(lengths[0] - q_a[0] - q_f[0]), abs(lengths[1] - q_a[1] - q_f[1]),
+                  abs(lengths[2] - q_a[2] - q_f[2]))
+    ia = 1.0 / law.area
+    pressures = [f_a[0] * ia, f_b[0] * ia, f_a[1] * ia, f_b[1] * ia, f_a[2] * ia, f_b[2] * ia]
     k11, k12, k22 = a11 + p11, a12 + p12, a22 + p22
-    (e_lo, e_hi), (v_lo, v_hi) = eig_sym2(k11, k12, k22)
-    res_eq = math.hypot(fb_ - f[0], fg_ - f[1])
-    achieved = {"pitch_stiffness": k11, "roll_stiffness": k22, "preload": s, "spring_energy": energy,
-                "max_leg_force": max(abs(taus[0]), abs(taus[1]), abs(taus[2]))}
+    mean = 0.5 * (k11 + k22)
+    rad = math.hypot(0.5 * (k11 - k22), k12)
+    e_lo, e_hi = mean - rad, mean + rad  # eigenvalues as eig_sym2; eigenvectors on first access
+    res_eq = math.hypot(t_b - f[0], t_g - f[1])
     residuals = {"equilibrium": res_eq, "spring": res_spring, "kinematic": res_kin}
-    if objective == "pitch_stiffness" or objective == "roll_stiffness":
-        residuals["target"] = achieved[objective] - targets[objective]
+    if objective == "pitch_stiffness":
+        residuals["target"] = k11 - targets[objective]
+    elif objective == "roll_stiffness":
+        residuals["target"] = k22 - targets[objective]
     elif objective == "weighted_fit":
         residuals["target"] = math.hypot(k11 - targets["pitch_stiffness"], k22 - targets["roll_stiffness"])
-    violations = _limit_check(lim, q_a, q_f, taus, pressures, stroke)
+    violations = () if within else _limit_check(table.lim, q_a, q_f, taus, pressures, stroke)
     if status == "ok":
         if violations:
             status, reason = "infeasible_limits", "; ".join(violations)
@@ -1146,14 +1475,13 @@ def _finish_inverse(params, lim, stroke, objective, beta, gamma, f, prob: _Prelo
         elif (objective == "pitch_stiffness" or objective == "roll_stiffness") and \
                 abs(residuals["target"]) > 1e3 * TARGET_RTOL * max(1.0, targets[objective]):
             status, reason = "no_convergence", f"stiffness target residual {residuals['target']:.3g} Nm/rad"
+        elif fit_unreachable is not None:
+            status, reason = "stiffness_target_unreachable", fit_unreachable
     flat = [beta, gamma, f[0], f[1], *q_a, *q_f, *taus, *lengths, *n, k11, k12, k12, k22, a11, a12, a12, a22,
-            p11, p12, p12, p22, e_lo, e_hi, v_lo[0], v_hi[0], v_lo[1], v_hi[1], *pressures]
-    return InverseResult(
-        flat, success=status == "ok", status=status, reason=reason, objective=objective, preload=float(s),
-        preload_range=(float(s_range[0]), float(s_range[1])), spring_energy=energy, targets=targets,
-        achieved=achieved, _reachable=reachable, _range_source=range_source, iterations=iterations,
-        residuals=residuals,
-        violations=violations)
+            p11, p12, p12, p22, e_lo, e_hi, *pressures]
+    return InverseResult(flat, status == "ok", status, reason, objective, float(s),
+                         (float(s_range[0]), float(s_range[1])), energy, targets, iterations, residuals, violations,
+                         reachable, (law, lengths, jac, hess, n, tp, s_range[0], s_range[1]) if report_range else None)
 
 
 # --------------------------------------------------------------------------------------------

@@ -29,8 +29,8 @@ class SpringLaw:
     """Scalar evaluator of eq. 3.16 with precomputed constants (no checks: callers keep q in range)."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "_e_a0", "_e_b0", "_tol", "_tab_q", "_tab_m", "_tab_inv_scale", "_tab_u0", "_tab_inv_du",
-                 "_tab_last")
+                 "_e_a0", "_e_b0", "_tol", "_solver_constants", "_tab_poly", "_tab_inv_scale", "_tab_u0",
+                 "_tab_inv_du", "_tab_last")
 
     def __init__(self, spring: SpringParams):
         k = float(spring.kappa)
@@ -50,6 +50,8 @@ class SpringLaw:
         self._e_a0 = self.d_a ** (1.0 - k)
         self._e_b0 = self.d_b ** (1.0 - k)
         self._tol = 1e-15 * (self.d_a + self.d_b)
+        c2 = k * (k + 1.0)
+        self._solver_constants = (k, -k, self.d_a, self.d_b, self.c_a, self.c_b, c2, -c2 * (k + 2.0))
         self._build_table()
 
     def force(self, q: float) -> float:
@@ -90,48 +92,60 @@ class SpringLaw:
         k = self.kappa
         return self.p0_a * (self.d_a / (self.d_a + q)) ** k, self.p0_b * (self.d_b / (self.d_b - q)) ** k
 
+    def deflection_estimate(self, force: float) -> float:
+        """Start value for the inverse law: q(force) [m] from the cubic Hermite table over
+        u = asinh(force / scale), within ~1e-6 of the gap to the nearer chamber end (the solvers'
+        Newton passes finish it); outside the table the converged :meth:`deflection_safe`."""
+        pos = (math.asinh(force * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
+        if 0.0 <= pos < self._tab_last:
+            j = int(pos)
+            t = pos - j
+            c0, c1, c2, c3 = self._tab_poly[j]
+            return c0 + t * (c1 + t * (c2 + t * c3))
+        return self.deflection_safe(force)
+
+    @property
+    def solver_constants(self) -> tuple:
+        """(kappa, -kappa, d_a, d_b, c_a, c_b, kappa (kappa+1), -kappa (kappa+1) (kappa+2)) for the
+        solvers' inlined Newton passes (F = c_a a^-kappa - c_b b^-kappa and its derivatives)."""
+        return self._solver_constants
+
+    @property
+    def estimate_table(self) -> tuple:
+        """(per-interval Horner coefficients, 1/scale, u0, 1/du, number of intervals) of the table
+        behind deflection_estimate, for solvers that inline it."""
+        return self._tab_poly, self._tab_inv_scale, self._tab_u0, self._tab_inv_du, self._tab_last
+
     def deflection(self, force: float, q_guess: float | None = None) -> float:
         """q with F(q) = force [m] (inverse of eq. 3.16), converged to ~1e-15 of the gap to the
         nearer chamber end.
 
-        Fast path: cubic Hermite table of q over u = asinh(force / scale) (error ~1e-7 d0), one or
-        two Newton steps. Any doubt (outside the table, a step leaving the chamber range or not
-        contracting) falls back to :meth:`deflection_safe`, which is monotone by construction.
+        Fast path: the table estimate (:meth:`deflection_estimate`), then one or two Newton steps.
+        Any doubt (a step leaving the chamber range or not contracting) falls back to
+        :meth:`deflection_safe`, which is monotone by construction.
         """
         if q_guess is None:
-            u = math.asinh(force * self._tab_inv_scale)
-            pos = (u - self._tab_u0) * self._tab_inv_du
-            j = int(pos)
-            if 0 <= j < self._tab_last:
-                t = pos - j
-                q0 = self._tab_q[j]
-                q1 = self._tab_q[j + 1]
-                m0 = self._tab_m[j]
-                m1 = self._tab_m[j + 1]
-                t2 = t * t
-                t3 = t2 * t
-                q = ((2.0 * t3 - 3.0 * t2 + 1.0) * q0 + (t3 - 2.0 * t2 + t) * m0
-                     + (3.0 * t2 - 2.0 * t3) * q1 + (t3 - t2) * m1)
-                k = self.kappa
-                da, db, ca, cb = self.d_a, self.d_b, self.c_a, self.c_b
-                prev = math.inf
-                for _ in range(6):
-                    a = da + q
-                    b = db - q
-                    if a <= 0.0 or b <= 0.0:
-                        break
-                    fa = ca * a ** -k
-                    fb = cb * b ** -k
-                    step = (fa - fb - force) / (k * (fa / a + fb / b))
-                    q += step
-                    st = abs(step)
-                    if st <= 1e-8 * (a if a < b else b):
-                        if -da < q < db:
-                            return q
-                        break
-                    if st >= prev:
-                        break
-                    prev = st
+            q = self.deflection_estimate(force)
+            k = self.kappa
+            da, db, ca, cb = self.d_a, self.d_b, self.c_a, self.c_b
+            prev = math.inf
+            for _ in range(6):
+                a = da + q
+                b = db - q
+                if a <= 0.0 or b <= 0.0:
+                    break
+                fa = ca * a ** -k
+                fb = cb * b ** -k
+                step = (fa - fb - force) / (k * (fa / a + fb / b))
+                q += step
+                st = abs(step)
+                if st <= 1e-8 * (a if a < b else b):
+                    if -da < q < db:
+                        return q
+                    break
+                if st >= prev:
+                    break
+                prev = st
         return self.deflection_safe(force, q_guess)
 
     def deflection_safe(self, force: float, q_guess: float | None = None) -> float:
@@ -185,8 +199,9 @@ class SpringLaw:
             # dq/du = (dq/dF) (dF/du) = scale cosh(u) / F'(q), times du for the unit interval
             ms.append(scale * math.cosh(u) / self.rate(q) * du)
             qs.append(q)
-        self._tab_q = tuple(qs)
-        self._tab_m = tuple(ms)
+        # per interval the Hermite cubic in Horner form: q = c0 + t (c1 + t (c2 + t c3)), t in [0, 1)
+        self._tab_poly = tuple((q0, m0, 3.0 * (q1 - q0) - 2.0 * m0 - m1, 2.0 * (q0 - q1) + m0 + m1)
+                               for q0, q1, m0, m1 in zip(qs, qs[1:], ms, ms[1:]))
         self._tab_inv_scale = 1.0 / scale
         self._tab_u0 = -u_max
         self._tab_inv_du = 1.0 / du
