@@ -6,7 +6,7 @@ vsm_controller:
     objective: auto             # auto | pitch_stiffness | roll_stiffness | weighted_fit | min_energy | min_force
     no_target_objective: min_energy
     command_rate: 100.0         # [Hz] control steps (solve + ActuatorCommand)
-    max_pose_rate: 0.2          # [rad/s] setpoint ramp: each command is an equilibrium of the ramped pose
+    max_pose_rate: 0.5          # [rad/s] setpoint ramp: each command is an equilibrium of the ramped pose
     max_actuator_speed: 0.02    # [m/s] command ramp per leg (the driver enforces its own limit as well)
     rig_state_timeout: 0.5      # [s]
     load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step

@@ -21,6 +21,7 @@ import math
 import signal
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,7 @@ from vsm_control.demo import report
 from vsm_control.demo.recorder import McapRecorder
 from vsm_control.demo.system import LifecycleClient, controller_process, driver_process, wait_until
 from vsm_control.model import gait, stiffness
-from vsm_control.model.params import load_params
+from vsm_control.model.params import config_path, load_params, load_yaml
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -132,12 +133,32 @@ def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: 
     return row
 
 
+def demo_load_scale(params, profile, phases, margin: float) -> float:
+    """The gait load scale for the demo: the rig's admissible scale (gait.rig_torque_scale, VSM and
+    control-unit legs, times `margin`), lowered until every phase's objective has a solution at
+    every stance point within the limits the controller plans with (its limit_margin), so the
+    controller never has to hold a command while the load keeps growing."""
+    ros_params = load_yaml(config_path("ros/controller.yaml"))["vsm_controller"]["ros__parameters"]
+    limit_margin = float(ros_params.get("limit_margin", 1.0))
+    limits = replace(params.limits, max_leg_force=limit_margin * params.limits.max_leg_force,
+                     max_chamber_pressure=limit_margin * params.limits.max_chamber_pressure)
+    modes = profile.study["modes"]
+    scale = gait.rig_torque_scale(params, profile, margin=margin)
+    for _ in range(30):
+        runs = [gait.solve_stance(params, profile, phase, modes[phase], torque_scale=scale, limits=limits,
+                                  back_compute=False) for phase in phases]
+        if all(run.success.all() for run in runs):
+            return scale
+        scale *= 0.9
+    raise RuntimeError("no gait load scale lets every phase solve within the controller's limits")
+
+
 def run(args) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     params = load_params()
     profile = gait.load_stance_profile()
-    scale = gait.rig_torque_scale(params, profile, margin=args.margin)
+    scale = demo_load_scale(params, profile, args.phases, args.margin)
     pct_grid, pitch_grid, torque_grid = profile.sample(201)
     torque_grid = torque_grid * profile.body_mass * scale
     modes = profile.study["modes"]
@@ -232,7 +253,7 @@ def main(argv=None) -> int:
     parser.add_argument("--stance-duration", type=float, default=20.0, help="rig time per stance replay [s]")
     parser.add_argument("--settle", type=float, default=3.0, help="settling time at the first stance point [s]")
     parser.add_argument("--rate", type=float, default=50.0, help="setpoint and sampling rate [Hz]")
-    parser.add_argument("--margin", type=float, default=0.8, help="fraction of the rig-admissible gait load")
+    parser.add_argument("--margin", type=float, default=0.9, help="fraction of the rig-admissible gait load")
     parser.add_argument("--phases", nargs="+", default=["predefined_stiffness", "energy_optimal"],
                         choices=sorted(PHASE_OBJECTIVES))
     parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
