@@ -21,6 +21,8 @@ import pytest
 import rclpy
 
 from support.rig_system import RigSystem
+from vsm_control.model import kinematics
+from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ControllerState, RigState, StiffnessSetpoint
 
 pytestmark = pytest.mark.integration
@@ -123,7 +125,14 @@ def test_compliant_deflects_by_the_compliance_and_hold_pose_returns(healthy):
     rig.wait_pose(pose, POSE_TOL, STEP_TIMEOUT)
     held = rig.wait_stationary()
     np.testing.assert_allclose(held, pose, atol=POSE_TOL)
-    np.testing.assert_allclose(rig.controller_state.external_torque, -applied, atol=0.3)
+    # The load estimate (f = J†ᵀτ from the VSM leg forces) balances what the control unit really
+    # applies: J_luᵀ F_lu from its own measured leg forces (its force loop tracks the commanded
+    # torque only approximately), within 0.3 Nm (force sensor noise 0.5 N on ~0.06 m levers).
+    lu = load_params().load_unit
+    applied_measured = np.mean([kinematics.load_unit_jacobian(lu, rig.pose()).T @ np.array(rig.rig_state.load_unit_forces)
+                                for _ in range(20) if rig.wait_rig_states(1) is None], axis=0)
+    np.testing.assert_allclose(rig.controller_state.external_torque, -applied_measured, atol=0.3)
+    np.testing.assert_allclose(applied_measured, applied, rtol=0.25)
 
 
 @pytest.mark.parametrize("bad, status", [

@@ -139,7 +139,9 @@ def test_lifecycle_rig_state_and_commands(ros):
     assert state.leg_forces[2] > 0.0                                   # extended actuator 3 compresses spring 3
     assert state.spring_deflections[2] == pytest.approx(law.deflection(state.leg_forces[2]), abs=1e-12)
     assert state.chamber_pressures_max[2] == pytest.approx(max(law.pressures(state.spring_deflections[2])))
-    ros.wait_until(lambda: ros.joints, "joint_states")
+    # /joint_states is published on its own schedule: wait for one taken after the target was reached.
+    ros.wait_until(lambda: ros.joints and abs(ros.joints[-1].position[4] - state.actuator_positions[2]) < 1e-5,
+                   "joint_states at the reached target")
     js = ros.joints[-1]
     assert js.name == ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]
     assert js.position[4] == pytest.approx(state.actuator_positions[2], abs=1e-5)
