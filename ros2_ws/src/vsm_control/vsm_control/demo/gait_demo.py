@@ -8,10 +8,10 @@ the control unit applies the gait torque profile, scaled to what the rig's limit
 the controller tracks the ankle angle, the setpoint carrying the same torque as feed-forward.
 Telemetry goes to an MCAP bag and a CSV; the report has PNG plots and a printed summary table.
 
-Why the rig runs inside the driver's process: the in-process virtual bus gives complete feedback
-in every 2 ms cycle (the driver benchmark), while the websocket bridge between processes completes
-only ~99 % of cycles at 500 Hz; the integration tests use the separate rig process where a test
-needs to pull the cable.
+Why the rig runs inside the driver's process: the in-process virtual bus is the fastest path for
+the 2 ms cycle (96 % of cycles with complete feedback in the driver benchmark here), while the
+websocket bridge between processes cannot carry a 500 Hz cycle's 13 frames; the integration tests
+use the separate rig process, at a 4 ms cycle, where a test needs to pull the cable.
 """
 from __future__ import annotations
 
