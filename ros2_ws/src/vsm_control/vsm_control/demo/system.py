@@ -51,7 +51,8 @@ class ManagedProcess:
         env["PYTHONUNBUFFERED"] = "1"
         env.update(self.env)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        self._log = open(self.log_path, "w")
+        # Append: a restarted process (e.g. after a kill in a test) keeps its predecessor's log.
+        self._log = open(self.log_path, "a")
         # Own process group: Ctrl-C in the terminal reaches us only; we stop children in order.
         self.proc = subprocess.Popen(self.args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
                                      start_new_session=True)

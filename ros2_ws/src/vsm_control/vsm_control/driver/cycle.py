@@ -53,6 +53,7 @@ DISABLED = "DISABLED"
 PR_SET_TIMERSLACK = 29
 MODE_RESEND_CYCLES = 10         # event PDO for a mode change repeated until the drive confirms it
 TIMING_SAMPLES = 200_000        # period errors kept for the benchmark
+REACTION_PENDING = "fault reaction still in progress"
 
 
 class DriverFault(RuntimeError):
@@ -277,10 +278,19 @@ class DriverCycle:
     def recover(self, timeout: float | None = None) -> str:
         """Clear a fault and re-enable: only if its causes are gone, with every target re-synchronised
         to the measured position and the old command discarded. Returns a message; raises DriverFault."""
+        timeout = timeout or self.limits.enable_timeout
+        deadline = self.clock() + timeout
+        while True:
+            with self._lock:
+                if self._state != FAULT:
+                    raise DriverFault(f"nothing to recover (state {self._state})")
+                problem = self._recover_blocker()
+                # The quick stop of the fault reaction takes a few cycles: wait for it (bounded)
+                # rather than enable on feedback that predates it.
+                if not problem or not problem.startswith(REACTION_PENDING) or self.clock() > deadline:
+                    break
+            self.wait_cycles(1, timeout)
         with self._lock:
-            if self._state != FAULT:
-                raise DriverFault(f"nothing to recover (state {self._state})")
-            problem = self._recover_blocker()
             if problem:
                 raise DriverFault(f"cannot recover: {problem}")
             previous = self.fault_reason
@@ -291,7 +301,7 @@ class DriverCycle:
             self.fault_reason = ""
             self._set_state(RECOVERING)
             self._phase_start = self.clock()
-        self._wait_for((RUNNING,), timeout or self.limits.enable_timeout, "recover")
+        self._wait_for((RUNNING,), timeout, "recover")
         return f"recovered from: {previous}"
 
     def command_actuators(self, actuator_lengths, velocity_limit: float = 0.0, age: float = 0.0) -> None:
@@ -445,6 +455,12 @@ class DriverCycle:
             problem = FeedbackMonitor(self.limits).check(self._measurement)
             if problem and "implausible" not in problem:
                 return problem
+        # Every drive must have finished the fault reaction (quick stop, then voltage off) and said
+        # so in feedback newer than the fault, or the enable sequence would start on stale states.
+        off = (cia402.SWITCH_ON_DISABLED, cia402.FAULT)
+        for c in self._ctl:
+            if not (c.state in off and c.stamp > self._fault_time):
+                return f"{REACTION_PENDING}: {c.drive.name} in {c.state}"
         return ""
 
     # ---- the thread ---------------------------------------------------------------------------
