@@ -63,7 +63,7 @@ def healthy(rig):
         rig.wait(lambda: rig.recover().success, FAULT_TIMEOUT, "a successful recover")
         rig.wait(lambda: rig.rig_state.enabled and rig.rig_state.bus_state != RigState.BUS_FAULT,
                  FAULT_TIMEOUT, "the rig recovered")
-    rig.send_setpoint(0.0, 0.0)
+    rig.send_setpoint_acknowledged(0.0, 0.0)
     rig.wait_pose((0.0, 0.0), POSE_TOL, STEP_TIMEOUT)
     yield rig
     rig.send_load_torque((0.0, 0.0))
@@ -217,5 +217,5 @@ def test_controller_process_killed_watchdog_holds(healthy):
     rig.wait_rig_states(50)
     np.testing.assert_allclose(_positions(rig), before, atol=NO_JUMP)
     rig.start_controller()
-    rig.send_setpoint(0.0, 0.0)
+    rig.send_setpoint_acknowledged(0.0, 0.0)
     rig.wait_pose((0.0, 0.0), POSE_TOL, STEP_TIMEOUT)

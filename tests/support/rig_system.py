@@ -127,6 +127,21 @@ class RigSystem(Node):
         sp.mode, sp.objective = mode, objective
         self.setpoint_pub.publish(sp)
 
+    def send_setpoint_acknowledged(self, pitch, roll, timeout: float = 10.0, **kwargs) -> None:
+        """Publish a setpoint until the controller's state shows it in force (a just-restarted
+        controller may not have matched our publisher yet: DDS matches endpoints one by one)."""
+        last = [-math.inf]
+
+        def acknowledged():
+            cs = self.controller_state
+            if cs is not None and abs(cs.setpoint.pitch - pitch) < 1e-12 and abs(cs.setpoint.roll - roll) < 1e-12:
+                return True
+            if time.monotonic() - last[0] > 0.5:
+                self.send_setpoint(pitch, roll, **kwargs)
+                last[0] = time.monotonic()
+            return False
+        self.wait(acknowledged, timeout, f"the controller acknowledging setpoint ({pitch}, {roll})")
+
     def send_load_torque(self, torque) -> None:
         """The control unit applies `torque` ON the end-effector [Nm] (the legs then carry -torque).
         Zero torque leaves the ankle free; LoadCommand.MODE_OFF would hold the control unit's legs
