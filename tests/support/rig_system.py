@@ -130,7 +130,8 @@ class RigSystem(Node):
     def send_setpoint_acknowledged(self, pitch, roll, timeout: float = 10.0, **kwargs) -> None:
         """Publish a setpoint until the controller's state shows it in force (a just-restarted
         controller may not have matched our publisher yet: DDS matches endpoints one by one)."""
-        last = [-math.inf]
+        self.send_setpoint(pitch, roll, **kwargs)
+        last = [time.monotonic()]
 
         def acknowledged():
             cs = self.controller_state
