@@ -84,9 +84,10 @@ def test_occasional_dropped_frames_are_counted_not_fatal():
     with rig_and_driver() as h:
         handle = h.faults.drop_frames(cob=h.bus.module.tpdo_layouts[1].cob_id, probability=0.2)
         h.wait_until(lambda: h.faults.rule_hits(handle) >= 20, what="20 dropped frames")
+        # The cycle counts a drop when it next checks the feedback, a cycle after the drop.
+        h.wait_until(lambda: h.cycle.snapshot().incomplete_cycles >= 20, what="20 incomplete cycles counted")
         snap = h.cycle.snapshot()
         assert snap.state == "RUNNING"
-        assert snap.incomplete_cycles >= 20
         assert snap.complete_fraction < 1.0
 
 
