@@ -63,7 +63,7 @@ import numpy as np
 
 from .kinematics import _pose, forward_kinematics, leg_geometry_scalar
 from .params import Limits, VSMParams
-from .stiffness import eig_sym2, stiffness_parts_scalar
+from .stiffness import eig_sym2, stiffness_from_deflections_scalar
 from .spring import SpringLaw
 
 OBJECTIVES = ("pitch_stiffness", "roll_stiffness", "weighted_fit", "min_energy", "min_force", "preload")
@@ -1626,14 +1626,8 @@ def solve_forward(params: VSMParams, q_a, external_torque=(0.0, 0.0), x0=None, *
         converged = res < tol
     lengths, jac, hess = leg_geometry_scalar(params, beta, gamma)
     q_f = [l_i - qa for l_i, qa in zip(lengths, q)]
-    taus, ks = [], []
-    for qf in q_f:
-        fq, r = law.force_and_rate(qf)
-        taus.append(fq)
-        ks.append(-r)
-    (a11, a12, a22), (p11, p12, p22) = stiffness_parts_scalar(law, jac, hess, taus, ks)
-    k11, k12, k22 = a11 + p11, a12 + p12, a22 + p22
-    (e_lo, e_hi), (v_lo, v_hi) = eig_sym2(k11, k12, k22)
+    taus, _, _, (k11, k12, k22), ((e_lo, e_hi), (v_lo, v_hi)) = \
+        stiffness_from_deflections_scalar(law, jac, hess, q_f)
     pressures = [p for x in q_f for p in law.pressures(x)]
     stroke = (float(lim.max_spring_stroke),) * 3
     violations = list(_limit_check(lim, q, q_f, taus, pressures, stroke))

@@ -80,6 +80,20 @@ def stiffness_parts_scalar(law, jac, hess, taus, ks):
     return (a11, a12, a22), (p11, p12, p22)
 
 
+def stiffness_from_deflections_scalar(law, jac, hess, q_f):
+    """Leg forces τ_i = F(q_f,i) (eq. 3.17) and K = K_active + K_passive (eq. 3.18, user sign) from
+    the spring deflections q_f and the leg geometry (jac, hess from leg_geometry_scalar), plain
+    floats: (taus, (a11, a12, a22), (p11, p12, p22), (k11, k12, k22), eig_sym2 of K)."""
+    taus, ks = [], []
+    for qf in q_f:
+        f, r = law.force_and_rate(qf)
+        taus.append(f)
+        ks.append(-r)
+    active, passive = stiffness_parts_scalar(law, jac, hess, taus, ks)
+    k = (active[0] + passive[0], active[1] + passive[1], active[2] + passive[2])
+    return taus, active, passive, k, eig_sym2(*k)
+
+
 def stiffness(params: VSMParams, pose, q_a) -> StiffnessResult:
     """Full stiffness evaluation at pose x [rad] and actuator coordinates q_a (3,) [m] (eq. 3.18).
 
@@ -95,14 +109,8 @@ def stiffness(params: VSMParams, pose, q_a) -> StiffnessResult:
         if not -law.d_a < qf < law.d_b:
             raise ValueError(f"q_a: spring deflection of leg {i + 1} is {qf:.6g} m, outside the chamber range "
                              f"(-{law.d_a:.6g}, {law.d_b:.6g}) m")
-    taus, ks = [], []
-    for qf in q_f:
-        f, r = law.force_and_rate(qf)
-        taus.append(f)
-        ks.append(-r)
-    (a11, a12, a22), (p11, p12, p22) = stiffness_parts_scalar(law, jac, hess, taus, ks)
-    k11, k12, k22 = a11 + p11, a12 + p12, a22 + p22
-    (lo, hi), (v_lo, v_hi) = eig_sym2(k11, k12, k22)
+    taus, (a11, a12, a22), (p11, p12, p22), (k11, k12, k22), ((lo, hi), (v_lo, v_hi)) = \
+        stiffness_from_deflections_scalar(law, jac, hess, q_f)
     torque = (sum(t * j[0] for t, j in zip(taus, jac)), sum(t * j[1] for t, j in zip(taus, jac)))
     return StiffnessResult(
         matrix=np.array([[k11, k12], [k12, k22]]),
