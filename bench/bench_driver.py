@@ -11,12 +11,19 @@ bus_load_fraction_1khz), so the node cannot be configured; the cycle runs with t
 off (the virtual bus has no bitrate) and the same ROS publishers, fed from the cycle by the node's
 message builders, run next to it.
 
+The 500 Hz run is TRIALS_500 back-to-back windows (VSM_BENCH_DRIVER_TRIALS, default 3, of
+VSM_BENCH_DRIVER_SECONDS, default 10 s): each figure is the median over the windows, and
+<key>_trials lists the windows. During every window a separate probe process sleeps to the same
+period and reports how late it woke (host_wake_late_us_*): the host's scheduling noise at that
+time, which on this shared VM changes from minute to minute and bounds what any cycle can do.
+
 Figures (flat keys, merged into bench/results.json as driver.<key>):
   cycle_hz, complete_fraction, period_err_us_{median,p99,max}, frames_per_cycle, bits_per_cycle,
   bus_load_fraction, rate_vs_bus_limit (achieved rate / bus-limited rate at 1 Mbit/s, worst-case
   stuffing), cpu_cores (process CPU / wall), ros_side (1 if the ROS side ran), the same with _1khz,
-  plus the context: timer_baseline_p99_us (a bare sleep/spin loop at the same period on this
-  machine, same run), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
+  wake_margin_us_{median,max} (the cycle's adaptive wake margin, vsm_control.driver.timing),
+  plus the context: timer_baseline_p99_us (the driver's deadline waiter with no work, same run),
+  host_wake_late_us_{median,p99,max} (the probe process), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
   the machine's CPU time during the run: this is a shared VM). Period error = |actual - ideal
   SYNC send time|.
 """
@@ -41,7 +48,8 @@ for pkg in ("vsm_control", "vsm_sim"):
 from vsm_control.canbus.busload import compute_bus_load      # noqa: E402
 from vsm_control.canbus.config import load_bus_config         # noqa: E402
 
-DURATION_500 = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS", "10"))
+DURATION_500 = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS", "10"))        # per trial
+TRIALS_500 = int(os.environ.get("VSM_BENCH_DRIVER_TRIALS", "3"))
 DURATION_1K = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS_1KHZ", "5"))
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
@@ -51,20 +59,54 @@ _channels = itertools.count()
 logging.getLogger("canopen").setLevel(logging.WARNING)
 
 
-def _timer_baseline(period: float, seconds: float, margin: float) -> float:
-    """p99 period error [us] of a bare sleep-then-spin loop: the machine's own timing noise."""
+def _timer_baseline(cfg, period: float, seconds: float) -> float:
+    """p99 period error [us] of the driver's own deadline waiter with no work in between: the
+    machine's timing noise as the cycle thread sees it (same wake-margin policy)."""
+    from vsm_control.driver.cycle import wake_margin_policy
+    from vsm_control.driver.timing import DeadlineWaiter
+
+    waiter = DeadlineWaiter(wake_margin_policy(cfg))
     errs = []
     deadline = time.monotonic() + period
     end = deadline + seconds
     while deadline < end:
-        remaining = deadline - time.monotonic()
-        if remaining > margin:
-            time.sleep(remaining - margin)
-        while time.monotonic() < deadline:
-            pass
+        waiter.wait(deadline)
         errs.append(abs(time.monotonic() - deadline))
+        waiter.after_sync()
         deadline += period
     return float(np.percentile(np.array(errs) * 1e6, 99))
+
+
+HOST_PROBE_PROCESS = r"""
+import sys, time
+period, seconds = float(sys.argv[1]), float(sys.argv[2])
+late = []
+deadline = time.monotonic() + period
+end = deadline + seconds
+while deadline < end:
+    time.sleep(max(0.0, deadline - time.monotonic()))
+    late.append(time.monotonic() - deadline)
+    deadline += period
+late.sort()
+print(late[len(late) // 2] * 1e6, late[int(0.99 * (len(late) - 1))] * 1e6, late[-1] * 1e6, flush=True)
+"""
+
+
+def _start_host_probe(period: float, seconds: float):
+    """A separate process (no GIL shared with the driver) that sleeps to deadlines one period
+    apart for `seconds` and reports how late it woke: the host's own scheduling noise during the
+    same window (on this VM it ranges from tens of microseconds to milliseconds)."""
+    import subprocess
+
+    return subprocess.Popen([sys.executable, "-c", HOST_PROBE_PROCESS, str(period), str(seconds)],
+                            stdout=subprocess.PIPE, text=True)
+
+
+def _host_probe_figures(proc, suffix: str) -> dict:
+    out, _ = proc.communicate(timeout=60)
+    median, p99, worst = (float(v) for v in out.split())
+    return {f"host_wake_late_us_median{suffix}": median, f"host_wake_late_us_p99{suffix}": p99,
+            f"host_wake_late_us_max{suffix}": worst}
 
 
 def _cpu_ticks() -> list[int]:
@@ -95,6 +137,8 @@ def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
         f"period_err_us_max{suffix}": stats["period_err_us_max"],
         f"cpu_cores{suffix}": cpu / seconds,
         f"overruns{suffix}": cycle.overruns,
+        f"wake_margin_us_median{suffix}": stats["wake_margin_us_median"],
+        f"wake_margin_us_max{suffix}": stats["wake_margin_us_max"],
     }
 
 
@@ -143,6 +187,18 @@ def _controller_messages(proc) -> int:
     return int(lines[-1]) if lines else 0
 
 
+def _combine_trials(trials: list[dict]) -> dict:
+    """Median over the trials for every figure, and each trial's value as <key>_trials."""
+    out = {}
+    for key in trials[0]:
+        values = [t[key] for t in trials]
+        out[key] = float(np.median(values))
+        if len(trials) > 1:
+            out[f"{key}_trials"] = [round(float(v), 6) for v in values]
+    out["trials"] = len(trials)
+    return out
+
+
 def _run_500(cfg) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -165,15 +221,22 @@ def _run_500(cfg) -> dict:
         if node.cycle.state != "RUNNING":
             raise RuntimeError(f"vsm_driver did not activate: {node.cycle.fault_reason}")
         q0 = node.cycle.snapshot().measurement.actuator_positions.copy()
-        controller = _start_controller_process(q0, DURATION_500 + 3.0)
+        controller = _start_controller_process(q0, TRIALS_500 * (DURATION_500 + 1.0) + 3.0)
         node.cycle.wait_cycles(500, 5.0)
-        node.cycle.record_timing = True
-        cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
-        node.cycle.wait_cycles(int(DURATION_500 / cfg.cycle_period), DURATION_500 * 3)
-        seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
-        node.cycle.record_timing = False
-        out = _figures(node.cycle, seconds, cpu, "")
-        out["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
+        trials = []
+        for _ in range(TRIALS_500):
+            node.cycle.reset_timing()
+            probe = _start_host_probe(cfg.cycle_period, DURATION_500)
+            node.cycle.record_timing = True
+            cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
+            node.cycle.wait_cycles(int(DURATION_500 / cfg.cycle_period), DURATION_500 * 3)
+            seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
+            node.cycle.record_timing = False
+            trial = _figures(node.cycle, seconds, cpu, "")
+            trial["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
+            trial.update(_host_probe_figures(probe, ""))
+            trials.append(trial)
+        out = _combine_trials(trials)
         out["ros_side"] = 1
         out["rig_state_msgs_received"] = _controller_messages(controller)
         out["commands_rejected"] = node._rejected
@@ -199,7 +262,8 @@ def _run_1khz(cfg) -> dict:
 
     from vsm_control.canbus.network import RigBus
     from vsm_control.driver.cycle import DriverCycle
-    from vsm_control.driver.node import build_diagnostics, build_joint_state, build_rig_state
+    from vsm_control.driver.node import build_diagnostics, build_joint_state, build_rig_state, cycles_per_publication
+    from vsm_control.driver.publishing import CyclePublisher
     from vsm_control.driver.safety import CommandRejected, load_safety_limits
     from vsm_interfaces.msg import ActuatorCommand, RigState
     from vsm_sim.devices import SimRig
@@ -216,6 +280,7 @@ def _run_1khz(cfg) -> dict:
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
     cycle = None
+    publisher = None
     try:
         bus.open()
         bus.configure(limits.vsm_position_limits, limits.load_position_limits)
@@ -247,18 +312,24 @@ def _run_1khz(cfg) -> dict:
             diag_pub.publish(arr)
 
         node.create_subscription(ActuatorCommand, "vsm/actuator_command", on_command, 1)
-        node.create_timer(1.0 / limits.rig_state_rate, publish_state)
-        node.create_timer(1.0 / limits.diagnostics_rate, publish_diag)
+        publisher = CyclePublisher()
+        publisher.add(cycle, "rig_state", cycles_per_publication(limits.rig_state_rate, fast.cycle_period),
+                      publish_state)
+        publisher.add(cycle, "diagnostics", cycles_per_publication(limits.diagnostics_rate, fast.cycle_period),
+                      publish_diag)
+        publisher.start()
         q0 = cycle.snapshot().measurement.actuator_positions.copy()
         spin.start()
-        controller = _start_controller_process(q0, DURATION_1K + 3.0)
+        controller = _start_controller_process(q0, DURATION_1K + 4.0)
         cycle.wait_cycles(1000, 5.0)
+        probe = _start_host_probe(fast.cycle_period, DURATION_1K)
         cycle.record_timing = True
         cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
         cycle.wait_cycles(int(DURATION_1K / fast.cycle_period), DURATION_1K * 3)
         seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
         out = _figures(cycle, seconds, cpu, "_1khz")
         out["cpu_steal_fraction_1khz"] = _steal_fraction(ticks0, _cpu_ticks())
+        out.update(_host_probe_figures(probe, "_1khz"))
         out["ros_side_1khz"] = 1
         out["rig_state_msgs_received_1khz"] = _controller_messages(controller)
         out["driver_state_after_1khz"] = cycle.state
@@ -267,6 +338,8 @@ def _run_1khz(cfg) -> dict:
         executor.shutdown()
         if spin.is_alive():
             spin.join(timeout=2.0)
+        if publisher is not None:
+            publisher.stop()
         if cycle is not None:
             cycle.stop()
         bus.close()
@@ -288,11 +361,11 @@ def run() -> dict:
         "worst_cycle_fraction": load.worst_cycle_fraction,
         "bus_limited_rate_hz": load.max_cycle_rate,
         "bus_load_fraction_1khz": load_1k.load_fraction,
-        "timer_baseline_p99_us": _timer_baseline(cfg.cycle_period, 2.0, cfg.sleep_margin),
+        "timer_baseline_p99_us": _timer_baseline(cfg, cfg.cycle_period, 2.0),
     }
     out.update(_run_500(cfg))
     out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
-    out["timer_baseline_p99_us_1khz"] = _timer_baseline(0.001, 2.0, cfg.sleep_margin)
+    out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
     out.update(_run_1khz(cfg))
     out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
     return out

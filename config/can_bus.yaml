@@ -36,11 +36,23 @@ cycle:
   stall_grace: 0.05           # [s]
   state_change_timeout: 0.5   # [s] CiA 402 transitions driven through the cyclic RPDO must finish in this time
   quick_stop_hold: 0.05       # [s] time in QUICK STOP ACTIVE before the fault reaction disables voltage
-  sleep_margin: 0.0003        # [s] the cycle thread sleeps until this long before the SYNC deadline, then spins
-  spin_yield: true            # the spin releases the GIL (time.sleep(0)) so the receive threads keep running
   timer_slack_ns: 1000        # PR_SET_TIMERSLACK of the cycle thread (Linux; default 50 us)
   sched_fifo_priority: 0      # SCHED_FIFO priority of the cycle thread; 0 = leave the default policy
   gil_switch_interval: 0.0005 # [s] sys.setswitchinterval while the cycle runs (default 5 ms delays the cycle thread)
+  # Waiting for the SYNC deadline (vsm_control.driver.timing): sleep until `margin` before it, then
+  # spin (releasing the GIL, except for the last `hold`). The margin follows the measured wake-up
+  # lateness (OS wake latency plus the wait for the GIL): the `quantile` over the last `window`
+  # wake-ups plus `guard`, at least margin_min; back to margin_min when margin_max would not cover
+  # it. Spinning costs CPU (margin / period of one core), so margin_max bounds it.
+  wake:
+    margin_min: 0.0003        # [s]
+    margin_max: 0.0008        # [s] at most 40 % of a core at 500 Hz spent spinning
+    quantile: 0.995
+    guard: 0.00005            # [s]
+    window: 1000              # wake-ups (2 s at 500 Hz)
+    update_every: 100         # wake-ups between margin updates
+    hold: 0.00015             # [s] the end of the spin, GIL held (covers one forced GIL switch)
+    spin_switch_interval: 0.005  # [s] GIL switch interval while spinning: no thread can take the GIL before the SYNC
   gc_freeze: true             # gc.freeze() at cycle start: the long-lived objects (object dictionaries...) leave the GC scans
   complete_window: 500        # cycles over which cycle_complete_fraction is reported
   error_frames_fault: 5       # error frames within error_window that raise a bus fault (bus-off: at once)

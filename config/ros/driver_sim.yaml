@@ -1,4 +1,6 @@
-# ROS parameters of the driver with the simulated rig in its own process (in-process virtual CAN bus).
+# ROS parameters of the driver on a simulated rig: inside the driver's process (simulate: true, the
+# in-process virtual CAN bus), or with overrides on the rig process's bridge
+# (vsm_control.demo.system.remote_rig_driver_process: simulate false, interface remote, 4 ms cycle).
 # Bus layout, scaling and limits: config/can_bus.yaml, config/driver.yaml, config/rig.yaml.
 vsm_driver:
   ros__parameters:
@@ -9,3 +11,8 @@ vsm_driver:
     sim_sensor_noise: true    # sensor noise/offset/quantisation of config/sim.yaml
     rig_state_rate: 100.0     # [Hz]
     diagnostics_rate: 2.0     # [Hz]
+    # The simulated rig shares this machine with the driver, the controller and the demo: on a busy
+    # 2-core VM its devices are now and then 100-200 ms late, which would trip the hardware
+    # tolerances of config/can_bus.yaml (25 SYNCs, 0.2 s). Simulation only; driver_rig.yaml keeps those.
+    feedback_missed_cycles: 100   # SYNCs without a cyclic TPDO before the driver faults (0.4 s at 4 ms)
+    heartbeat_timeout: 0.5        # [s] heartbeat consumer time (10 producer periods)

@@ -4,7 +4,7 @@
                   dynamic rig model behind simulated CANopen devices, hosting a python-can-remote
                   websocket bridge on loopback; its ROS side only injects faults.
   driver process  `vsm_control driver` with interface=remote on that bridge (the same code path as
-                  socketcan on the rig: only the interface differs), at a 4 ms cycle (see below).
+                  socketcan on the rig: only the interface differs), at a 4 ms cycle (vsm_control.demo.system.BRIDGE_CYCLE_PERIOD).
   controller      `vsm_control controller`.
 The test process is a fourth ROS participant: it publishes setpoints and load commands, watches
 RigState / ControllerState / ActuatorCommand and calls the lifecycle, recover and fault services.
@@ -13,33 +13,24 @@ Everything waits on topics and node states, never on fixed sleeps.
 from __future__ import annotations
 
 import math
-import socket
 import time
 from pathlib import Path
 
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from vsm_control.demo.system import (LifecycleClient, ManagedProcess, controller_process, driver_process,
-                                     executable, wait_until)
+from vsm_control.demo.system import (LifecycleClient, controller_process, free_port, remote_rig_driver_process,
+                                     rig_process, wait_until)
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import InjectFault
 
 QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
 SERVICE_TIMEOUT = 20.0      # [s]
-# The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
-# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz.
-BRIDGE_CYCLE_PERIOD = 0.004  # [s]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class RigSystem(Node):
@@ -57,18 +48,16 @@ class RigSystem(Node):
         self.create_subscription(ActuatorCommand, "vsm/actuator_command", self.commands.append, QOS)
         self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
         self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
-        self.lifecycle = LifecycleClient(self)
+        self._spin_executor: SingleThreadedExecutor | None = None
+        self.lifecycle = LifecycleClient(self, spin=self.spin)
         self.recover_client = self.create_client(Trigger, "vsm/recover")
         self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
-        self.rig = ManagedProcess("rig", [executable("vsm_sim", "rig"), "--serve", f"127.0.0.1:{self.port}",
-                                          "--model", "dynamic", "--sensor-noise", "--ros"], log_dir / "rig.log")
+        self.rig = rig_process(log_dir, self.port, ros=True)
         self.driver = self._driver_process()
         self.controller = controller_process(log_dir)
 
-    def _driver_process(self) -> ManagedProcess:
-        return driver_process(self.log_dir, "driver_sim.yaml", [
-            "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{self.port}/",
-            "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
+    def _driver_process(self):
+        return remote_rig_driver_process(self.log_dir, self.port)
 
     def _on_rig_state(self, msg: RigState) -> None:
         self.rig_state = msg
@@ -76,7 +65,11 @@ class RigSystem(Node):
 
     # -- waiting ---------------------------------------------------------------------------------
     def spin(self, timeout: float = 0.01) -> None:
-        rclpy.spin_once(self, timeout_sec=timeout)
+        # One executor for the node's lifetime (rclpy.spin_once(node) re-adds the node every call).
+        if self._spin_executor is None:
+            self._spin_executor = SingleThreadedExecutor()
+            self._spin_executor.add_node(self)
+        self._spin_executor.spin_once(timeout_sec=timeout)
 
     def wait(self, condition, timeout: float, what: str) -> None:
         wait_until(condition, timeout, self.spin, what)

@@ -192,3 +192,28 @@ def test_overloaded_bus_configuration_is_refused():
         assert bench.node.bus is None
     finally:
         bench.close()
+
+
+def test_state_is_published_every_nth_cycle_at_the_configured_rate():
+    # rig_state_rate 50 Hz at the 2 ms cycle: every 10th cycle, woken by the cycle (not a timer).
+    bench = RosBench(rig_state_rate=50.0)
+    try:
+        assert bench.configure() and bench.activate()
+        bench.wait_until(lambda: len(bench.rig_states) >= 25, "25 RigState messages")
+        counters = np.array([m.cycle_counter for m in bench.rig_states[-20:]])
+        steps = np.diff(counters)
+        assert np.median(steps) == 10
+        # Each message is taken about 10 cycles after the previous one: a late publisher thread may
+        # take its snapshot a cycle later, and a message the probe missed shows as a multiple.
+        assert steps.min() >= 9 and all(s % 10 in (0, 1, 9) for s in steps)
+    finally:
+        bench.close()
+
+
+@pytest.mark.parametrize("rate, period, every", [(50.0, 0.002, 10), (100.0, 0.002, 5), (100.0, 0.004, 3),
+                                                 (500.0, 0.002, 1), (2000.0, 0.002, 1), (2.0, 0.004, 125)])
+def test_publication_decimation_never_exceeds_the_requested_rate(rate, period, every):
+    from vsm_control.driver.node import cycles_per_publication
+
+    assert cycles_per_publication(rate, period) == every
+    assert 1.0 / (every * period) <= rate or every == 1

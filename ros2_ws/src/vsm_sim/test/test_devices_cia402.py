@@ -247,3 +247,35 @@ def test_drive_with_power_on_faults_when_the_sync_stops(bench):
     assert struct.unpack("<H", bytes(emcy.data[:2]))[0] == 0x8700
     assert bench.rig.drive("load_leg_2").state == cia402.FAULT
     assert bench.rig.drive("load_leg_1").state == cia402.SWITCH_ON_DISABLED
+
+
+def test_a_backlog_of_syncs_is_answered_first_and_the_model_catches_up_in_one_step(bench):
+    """A starved receive thread (the SimRig lock held here for 10 periods while 6 SYNCs queue up):
+    every queued SYNC still gets its TPDOs, the SYNCs that waited longer than a period skip the model
+    step, and the model then advances by at most max_step in one step."""
+    bench.start()
+    bench.expect(lambda m: m.arbitration_id == 0x70A, "module heartbeat")
+    bench.nmt(0x01)
+    bench.expect(lambda m: m.arbitration_id == 0x70A and m.data[0] == 0x05, "operational")
+    period = bench.cfg.cycle_period
+    for _ in range(3):                   # normal SYNCs: one model step each
+        bench.sync()
+        time.sleep(3 * period)
+    steps_before, time_before = bench.rig.model_steps_deferred, bench.model.time
+    bench.drain()
+    with bench.rig._lock:
+        for _ in range(6):
+            bench.sync()
+        time.sleep(10 * period)
+    bench.sync()                         # after the backlog: a SYNC answered in time steps the model
+    answered = 0
+    while answered < 7:
+        bench.expect(lambda m: m.arbitration_id == 0x18A, "measuring module TPDO1 of every SYNC")
+        answered += 1
+    deadline = time.monotonic() + WAIT
+    while bench.rig.sync_count < 3 + 7 and time.monotonic() < deadline:
+        time.sleep(period)
+    time.sleep(5 * period)
+    assert bench.rig.model_steps_deferred - steps_before >= 5
+    # The catch-up is one step of at most max_step (10 ms), not the 20+ ms the backlog lasted.
+    assert 0.0 < bench.model.time - time_before <= 2 * bench.rig.max_step + 1e-9

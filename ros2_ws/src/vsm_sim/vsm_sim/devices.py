@@ -14,8 +14,10 @@ transmits the synchronous TPDOs on SYNC, and handles PDOs only in OPERATIONAL.
 SYNC step (in the bus's receive thread), for SYNC n:
   1. sample the rig (its state at t_n) and send every synchronous TPDO;
   2. apply the RPDOs received since SYNC n-1 (controlword, targets) to the CiA 402 state machines;
-  3. hand targets and power-stage states to the rig model and advance it to t_n+1 by the last
-     SYNC interval (capped at max_step).
+  3. hand targets and power-stage states to the rig model and advance it by the time since its
+     last step (capped at max_step). A SYNC that waited in the receive queue for more than a
+     period (the host starved the process) is answered without a model step: the queued SYNCs get
+     their TPDOs first, and the model catches up in one longer step.
 So feedback leaves within microseconds of the SYNC, and the model is called from one thread only.
 
 Units on the bus are device counts; the scales come from config/can_bus.yaml (vsm_control.canbus).
@@ -134,6 +136,9 @@ class HeartbeatProducer:
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+
+
+MAX_QUEUE_LAG = 1.0    # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
 
 
 class SimNetwork(canopen.Network):
@@ -637,6 +642,8 @@ class SimRig:
         self.network.heartbeats.tick_hooks.append(self._sync_watchdog)
         self._lock = threading.Lock()
         self._last_sync: float | None = None
+        self._last_step: float | None = None     # monotonic time of the last model step
+        self.model_steps_deferred = 0            # SYNCs answered without a model step (catching up)
         self.sync_count = 0
         self.model_step_s = 0.0           # duration of the last model step (diagnostics)
         self.started = False
@@ -720,9 +727,19 @@ class SimRig:
             for d in self.drives:
                 d.apply_sync()
                 d.transmit_event_tpdos()
-            # 3. model advances over the coming cycle
-            dt = self.cfg.cycle_period if self._last_sync is None else min(now - self._last_sync, self.max_step)
+            # 3. model advances over the coming cycle, unless this SYNC waited in the receive queue
+            #    longer than a period (the host starved this process): then answer the SYNCs first
+            #    and catch up with one longer step (at most max_step) once the queue is drained.
             self._last_sync = now
+            queued = time.time() - timestamp      # bus timestamps are epoch seconds (virtual, socketcan)
+            behind = self.cfg.cycle_period < queued < MAX_QUEUE_LAG
+            if self._last_step is None:
+                self._last_step = now - self.cfg.cycle_period
+            if behind and now - self._last_step < self.max_step:
+                self.model_steps_deferred += 1
+                return
+            dt = min(now - self._last_step, self.max_step)
+            self._last_step = now
             t0 = time.perf_counter()
             try:
                 self._command_model()

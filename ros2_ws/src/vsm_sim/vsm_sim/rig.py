@@ -18,6 +18,7 @@ models of config/sim.yaml.
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -97,6 +98,9 @@ def main(argv=None) -> int:
     if args.ros:
         from .rig_ros import start_ros_side
         ros_node, _ = start_ros_side(rig)
+    # Everything built so far lives as long as the process: keep it out of the collector's full
+    # scans, which otherwise stop every thread (the devices answering SYNC) for tens of ms.
+    gc.freeze()
     nodes = ",".join(str(d.node_id) for d in rig.devices)
     print(f"vsm_sim rig ready on {where} (nodes {nodes}, model {args.model})", flush=True)
     try:

@@ -140,8 +140,14 @@ class BusConfig:
     stall_grace: float
     state_change_timeout: float
     quick_stop_hold: float
-    sleep_margin: float
-    spin_yield: bool
+    wake_margin_min: float
+    wake_margin_max: float
+    wake_margin_quantile: float
+    wake_margin_guard: float
+    wake_margin_window: int
+    wake_margin_update_every: int
+    wake_hold: float
+    spin_switch_interval: float
     timer_slack_ns: int
     sched_fifo_priority: int
     gil_switch_interval: float
@@ -277,6 +283,7 @@ def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None
     hb = _require(raw, "heartbeat", "can_bus")
     sdo = _require(raw, "sdo", "can_bus")
     cyc = _require(raw, "cycle", "can_bus")
+    wake = _require(cyc, "wake", "cycle")
     profiles = _require(raw, "pdo_profiles", "can_bus")
     devices = []
     for i, d in enumerate(_require(raw, "devices", "can_bus")):
@@ -340,8 +347,16 @@ def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None
         stall_grace=_positive(_require(cyc, "stall_grace", "cycle"), "cycle.stall_grace"),
         state_change_timeout=_positive(_require(cyc, "state_change_timeout", "cycle"), "cycle.state_change_timeout"),
         quick_stop_hold=_positive(_require(cyc, "quick_stop_hold", "cycle"), "cycle.quick_stop_hold"),
-        sleep_margin=float(_require(cyc, "sleep_margin", "cycle")),
-        spin_yield=bool(cyc.get("spin_yield", False)),
+        wake_margin_min=float(_require(wake, "margin_min", "cycle.wake")),
+        wake_margin_max=float(_require(wake, "margin_max", "cycle.wake")),
+        wake_margin_quantile=float(_require(wake, "quantile", "cycle.wake")),
+        wake_margin_guard=float(_require(wake, "guard", "cycle.wake")),
+        wake_margin_window=int(_positive(_require(wake, "window", "cycle.wake"), "cycle.wake.window")),
+        wake_margin_update_every=int(_positive(_require(wake, "update_every", "cycle.wake"),
+                                               "cycle.wake.update_every")),
+        wake_hold=float(_require(wake, "hold", "cycle.wake")),
+        spin_switch_interval=_positive(_require(wake, "spin_switch_interval", "cycle.wake"),
+                                       "cycle.wake.spin_switch_interval"),
         timer_slack_ns=int(_require(cyc, "timer_slack_ns", "cycle")),
         sched_fifo_priority=int(_require(cyc, "sched_fifo_priority", "cycle")),
         gil_switch_interval=_positive(_require(cyc, "gil_switch_interval", "cycle"), "cycle.gil_switch_interval"),
@@ -400,5 +415,9 @@ def _validate_bus(cfg: BusConfig) -> None:
             raise BusConfigError(f"{module.name}: expected {n} channel(s) of {q}, found {quantities.count(q)}")
     if cfg.heartbeat_timeout <= cfg.heartbeat_period:
         raise BusConfigError("heartbeat.consumer_timeout must exceed the producer period")
-    if not 0.0 <= cfg.sleep_margin < cfg.cycle_period:
-        raise BusConfigError("cycle.sleep_margin must be in [0, cycle_period)")
+    if not 0.0 <= cfg.wake_margin_min <= cfg.wake_margin_max < cfg.cycle_period / 2:
+        raise BusConfigError("cycle.wake: need 0 <= margin_min <= margin_max < cycle_period / 2")
+    if not 0.0 < cfg.wake_margin_quantile <= 1.0 or cfg.wake_margin_guard < 0.0:
+        raise BusConfigError("cycle.wake: quantile must be in (0, 1] and guard >= 0")
+    if not 0.0 <= cfg.wake_hold <= cfg.wake_margin_max:
+        raise BusConfigError("cycle.wake: need 0 <= hold <= margin_max")

@@ -1,17 +1,20 @@
 """The main job: the gait stance phase on the simulated rig, end to end (README command 1).
 
-Starts the driver (with the simulated rig on its in-process virtual CAN bus) and the controller as
-separate ROS processes, configures and activates the driver through its lifecycle, then replays the
+Starts the simulated rig, the driver and the controller as separate processes (the rig behind a
+python-can-remote bridge on loopback, as in the integration tests), configures and activates the driver through its lifecycle, then replays the
 stance phase of config/gait_stance.yaml once per phase (predefined stiffness, then energy-optimal):
 the control unit applies the gait torque profile, scaled to what the rig's limits admit
 (vsm_control.model.gait.rig_torque_scale, with margin; the driver's limits stay as configured), and
 the controller tracks the ankle angle, the setpoint carrying the same torque as feed-forward.
 Telemetry goes to an MCAP bag and a CSV; the report has PNG plots and a printed summary table.
 
-Why the rig runs inside the driver's process: the in-process virtual bus is the fastest path for
-the 2 ms cycle (96 % of cycles with complete feedback in the driver benchmark here), while the
-websocket bridge between processes cannot carry a 500 Hz cycle's 13 frames; the integration tests
-use the separate rig process, at a 4 ms cycle, where a test needs to pull the cable.
+Why the rig is its own process by default: there the dynamic rig model has an interpreter (and a
+core) of its own. Inside the driver's process (`--rig in-driver`, in-process virtual bus, 2 ms
+cycle) the model's physics step, the simulated devices and the driver share one interpreter lock;
+on this 2-core VM, with the controller and this process running too, a busy host then starves
+the simulated devices for 50-200 ms now and then, and the driver faults (feedback or heartbeat
+lost), as it should for a real device that went silent. The bridge carries the 13 frames of a cycle
+completely at 250 Hz, so the driver runs a 4 ms cycle in this mode (BRIDGE_CYCLE_PERIOD).
 """
 from __future__ import annotations
 
@@ -27,14 +30,15 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from vsm_control.demo import report
 from vsm_control.demo.recorder import McapRecorder
-from vsm_control.demo.system import LifecycleClient, controller_process, driver_process, wait_until
+from vsm_control.demo.system import (LifecycleClient, controller_process, driver_process, free_port,
+                                     remote_rig_driver_process, rig_process, wait_until)
 from vsm_control.model import gait, stiffness
 from vsm_control.model.params import config_path, load_params, load_yaml
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
@@ -74,13 +78,19 @@ class DemoNode(Node):
         self.rig_state: RigState | None = None
         self.controller_state: ControllerState | None = None
         self.command: ActuatorCommand | None = None
+        self._spin_executor: SingleThreadedExecutor | None = None
         self.create_subscription(RigState, "vsm/rig_state", lambda m: setattr(self, "rig_state", m), QOS)
         self.create_subscription(ControllerState, "vsm/controller_state",
                                  lambda m: setattr(self, "controller_state", m), QOS)
         self.create_subscription(ActuatorCommand, "vsm/actuator_command", lambda m: setattr(self, "command", m), QOS)
 
     def spin(self, timeout: float = 0.005) -> None:
-        rclpy.spin_once(self, timeout_sec=timeout)
+        # One executor for the node's lifetime: rclpy.spin_once(node) adds and removes the node on
+        # the global executor at every call, which costs more CPU than the callbacks themselves.
+        if self._spin_executor is None:
+            self._spin_executor = SingleThreadedExecutor()
+            self._spin_executor.add_node(self)
+        self._spin_executor.spin_once(timeout_sec=timeout)
 
     def publish(self, pitch: float, torque: float, phase: str, stiffness_targets) -> None:
         sp = StiffnessSetpoint()
@@ -166,7 +176,12 @@ def run(args) -> int:
           f"{np.max(np.abs(profile.sample(201)[2])) * profile.body_mass:.1f} Nm for {profile.body_mass:.0f} kg)",
           file=sys.stderr)
 
-    processes = [driver_process(out / "logs"), controller_process(out / "logs")]
+    logs = out / "logs"
+    if args.rig == "process":
+        port = free_port()
+        processes = [rig_process(logs, port), remote_rig_driver_process(logs, port), controller_process(logs)]
+    else:
+        processes = [driver_process(logs), controller_process(logs)]
     rclpy.init()
     node = DemoNode()
     recorder = None
@@ -174,7 +189,10 @@ def run(args) -> int:
     try:
         for proc in processes:
             proc.start()
-        lifecycle = LifecycleClient(node)
+            if proc.name == "rig":
+                wait_until(lambda: "vsm_sim rig ready" in proc.log_path.read_text(), args.startup_timeout,
+                           lambda: time.sleep(0.05), "the rig process ready")
+        lifecycle = LifecycleClient(node, spin=node.spin)
         print("[demo] waiting for the driver ...", file=sys.stderr)
         lifecycle.wait_ready(args.startup_timeout)
         recorder = McapRecorder(node, out / "gait_demo.mcap", {
@@ -257,6 +275,9 @@ def main(argv=None) -> int:
     parser.add_argument("--phases", nargs="+", default=["predefined_stiffness", "energy_optimal"],
                         choices=sorted(PHASE_OBJECTIVES))
     parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
+    parser.add_argument("--rig", choices=("process", "in-driver"), default="process",
+                        help="simulated rig as its own process behind a loopback CAN bridge (default, 4 ms "
+                             "cycle) or inside the driver's process on the virtual bus (2 ms cycle)")
     args, _ros_args = parser.parse_known_args(argv if argv is not None else sys.argv[1:])
     # Ctrl-C and SIGTERM unwind through the finally clause, which stops every child process.
     signal.signal(signal.SIGTERM, _interrupt)

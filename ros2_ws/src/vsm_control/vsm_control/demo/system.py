@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -23,6 +24,11 @@ from vsm_control.model.params import config_path
 
 DRIVER_NODE = "vsm_driver"
 CONTROLLER_NODE = "vsm_controller"
+
+
+# The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
+# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz.
+BRIDGE_CYCLE_PERIOD = 0.004  # [s]
 
 
 def executable(package: str, name: str) -> str:
@@ -89,6 +95,29 @@ def driver_process(log_dir: Path, params_file: str = "driver_sim.yaml", extra: l
                           log_dir / "driver.log")
 
 
+def free_port() -> int:
+    """A free TCP port on loopback (for the rig process's websocket bridge)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def rig_process(log_dir: Path, port: int, ros: bool = False) -> ManagedProcess:
+    """The simulated rig as its own process: `vsm_sim rig --serve 127.0.0.1:PORT` (dynamic model,
+    sensor noise) behind simulated CANopen devices, hosting a python-can-remote bridge on loopback;
+    with `ros` its InjectFault service is up too."""
+    return ManagedProcess("rig", [executable("vsm_sim", "rig"), "--serve", f"127.0.0.1:{port}", "--model", "dynamic",
+                                  "--sensor-noise", *(["--ros"] if ros else [])], log_dir / "rig.log")
+
+
+def remote_rig_driver_process(log_dir: Path, port: int) -> ManagedProcess:
+    """The driver on the rig process's bridge (interface=remote: the code path of socketcan on the
+    rig, only the interface differs), at BRIDGE_CYCLE_PERIOD."""
+    return driver_process(log_dir, "driver_sim.yaml", [
+        "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
+        "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
+
+
 def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = ()) -> ManagedProcess:
     return ManagedProcess("controller", [executable("vsm_control", "controller"), "--ros-args",
                                          "--params-file", ros_params_file(params_file), *extra],
@@ -111,13 +140,16 @@ class LifecycleClient:
                    "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP,
                    "shutdown": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
 
-    def __init__(self, node, target: str = DRIVER_NODE):
+    def __init__(self, node, target: str = DRIVER_NODE, spin: Callable[[float], None] | None = None):
+        """`spin(timeout)` runs the node's callbacks (default rclpy.spin_once; pass the node's own
+        when it already belongs to an executor)."""
         self.node = node
         self.change = node.create_client(ChangeState, f"/{target}/change_state")
         self.get = node.create_client(GetState, f"/{target}/get_state")
+        self._spin_node = spin or (lambda timeout: rclpy.spin_once(node, timeout_sec=timeout))
 
     def _spin(self):
-        rclpy.spin_once(self.node, timeout_sec=0.02)
+        self._spin_node(0.02)
 
     def wait_ready(self, timeout: float) -> None:
         wait_until(lambda: self.change.service_is_ready() and self.get.service_is_ready(), timeout, self._spin,

@@ -1,14 +1,15 @@
 """The SYNC-driven driver cycle: its own thread, plain Python (no ROS), usable by tests and benches.
 
 Every period (config/can_bus.yaml bus.cycle_period, 2 ms by default) the cycle thread
-  1. sends SYNC at the deadline (the devices sample and answer with their TPDOs; they apply the
-     RPDOs of the previous cycle);
+  1. sends SYNC at the deadline (waited for by vsm_control.driver.timing; the devices sample and
+     answer with their TPDOs; they apply the RPDOs of the previous cycle);
   2. reads the latest TPDO feedback (decoded by the Notifier thread) and checks it: heartbeats
      (local monotonic stamps), EMCY, drive faults, bus errors, feedback freshness, and the
      measured limits of vsm_control.driver.safety (500 N, 10 bar, strokes, pose, sensor cross-check);
   3. computes each drive's controlword (CiA 402 stepping toward the wanted state, no blocking) and
      target: rate-limited toward the last valid command, held when the command is stale;
-  4. sends the RPDOs (controlword + targets; mode changes as event PDOs).
+  4. sends the RPDOs (controlword + targets; mode changes as event PDOs), then wakes the
+     cycle_listeners due (the node's publisher thread, vsm_control.driver.publishing).
 No SDO inside the cycle. Commands are validated on arrival (CommandRejected, nothing moves).
 
 States: IDLE (no cycle) -> ENABLING -> RUNNING; FAULT (every drive quick-stops, then voltage off:
@@ -39,6 +40,7 @@ from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, to_counts
 
 from .safety import (CommandRejected, FeedbackMonitor, LoadTarget, Measurement, SafetyLimits, SpringEstimate,
                      step_toward, validate_actuator_command, validate_load_command)
+from .timing import DeadlineWaiter, WakeMarginPolicy
 
 logger = logging.getLogger(__name__)
 
@@ -54,6 +56,16 @@ PR_SET_TIMERSLACK = 29
 MODE_RESEND_CYCLES = 10         # event PDO for a mode change repeated until the drive confirms it
 TIMING_SAMPLES = 200_000        # period errors kept for the benchmark
 REACTION_PENDING = "fault reaction still in progress"
+
+
+def wake_margin_policy(cfg) -> WakeMarginPolicy:
+    """The deadline waiter's settings from config/can_bus.yaml cycle.wake (and gil_switch_interval)."""
+    return WakeMarginPolicy(margin_min=cfg.wake_margin_min, margin_max=cfg.wake_margin_max,
+                            quantile=cfg.wake_margin_quantile, guard=cfg.wake_margin_guard,
+                            window=cfg.wake_margin_window, update_every=cfg.wake_margin_update_every,
+                            hold=cfg.wake_hold,
+                            spin_switch_interval=cfg.spin_switch_interval,
+                            run_switch_interval=cfg.gil_switch_interval)
 
 
 class DriverFault(RuntimeError):
@@ -125,6 +137,7 @@ class _Timing:
     period_errors: deque = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
     complete: deque = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
     compute: deque = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
+    margin: deque = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
 
 
 class DriverCycle:
@@ -144,8 +157,12 @@ class DriverCycle:
         self._state = IDLE
         self._state_changed = threading.Condition(self._lock)
         self._cycle_done = threading.Condition(self._lock)
+        self._waiting_for: list[int] = []          # cycle counts wait_cycles() callers wait for
         self.fault_reason = ""
         self.fault_listeners: list[Callable[[str], None]] = []
+        #: (every n cycles, callback) run in the cycle thread after the RPDOs are sent, lock held:
+        #: only for cheap hand-overs (setting an event), never for work
+        self.cycle_listeners: list[tuple[int, Callable[[int], None]]] = []
         self._ctl = [_DriveCtl(d, mode_shown=d.mode_of_operation, mode_wanted=d.mode_of_operation)
                      for d in bus.drives]
         self._vsm = self._ctl[:len(bus.vsm_drives)]
@@ -184,6 +201,7 @@ class DriverCycle:
         self._sensor_age = math.inf
         self._warnings: tuple[str, ...] = ()
         self._prev_switch_interval: float | None = None
+        self.waiter = DeadlineWaiter(wake_margin_policy(self.cfg), clock=clock)
 
     # ---- public API (thread-safe) -------------------------------------------------------------
     @property
@@ -230,12 +248,16 @@ class DriverCycle:
         deadline = self.clock() + timeout
         with self._lock:
             target = self.cycles + n
-            while self.cycles < target:
-                remaining = deadline - self.clock()
-                if remaining <= 0 or not self.running:
-                    return False
-                self._cycle_done.wait(remaining)
-            return True
+            self._waiting_for.append(target)
+            try:
+                while self.cycles < target:
+                    remaining = deadline - self.clock()
+                    if remaining <= 0 or not self.running:
+                        return False
+                    self._cycle_done.wait(min(remaining, self.cfg.stall_grace))
+                return True
+            finally:
+                self._waiting_for.remove(target)
 
     def _wait_feedback(self, timeout: float) -> None:
         """Before enabling: every device's cyclic TPDOs must be arriving."""
@@ -476,7 +498,7 @@ class DriverCycle:
             except (PermissionError, OSError, AttributeError) as exc:
                 logger.warning("SCHED_FIFO not available: %s", exc)
         self._prev_switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(self.cfg.gil_switch_interval)
+        sys.setswitchinterval(self.waiter.policy.run_switch_interval)
         if self.cfg.gc_freeze:
             gc.freeze()
 
@@ -484,21 +506,15 @@ class DriverCycle:
         self._setup_thread()
         clock = self.clock
         period = self.period
-        margin = self.cfg.sleep_margin
-        spin_yield = self.cfg.spin_yield
-        sleep = time.sleep
+        waiter = self.waiter
         deadline = clock() + period
         try:
             while not self._stop.is_set():
-                remaining = deadline - clock()
-                if remaining > margin:
-                    sleep(remaining - margin)
-                while clock() < deadline:
-                    if spin_yield:
-                        sleep(0)
+                waiter.wait(deadline)
                 t_sync = clock()
                 complete = self._feedback_complete()
                 self._send_sync()
+                waiter.after_sync()
                 previous_sync, self._last_sync = self._last_sync, t_sync
                 t0 = clock()
                 try:
@@ -512,6 +528,7 @@ class DriverCycle:
                     self.timing.period_errors.append(t_sync - deadline)
                     self.timing.complete.append(complete)
                     self.timing.compute.append(clock() - t0)
+                    self.timing.margin.append(waiter.margin)
                 deadline += period
                 late = clock() - deadline
                 if late > 0:
@@ -575,7 +592,16 @@ class DriverCycle:
         if inactive_problem:
             self._warnings = self._warnings + (inactive_problem,)
         self._transmit()
-        self._cycle_done.notify_all()
+        for every, listener in self.cycle_listeners:
+            if self.cycles % every == 0:
+                try:
+                    listener(self.cycles)
+                except Exception:  # a listener must not break the cycle
+                    logger.exception("cycle listener failed")
+        # Wake a waiter only when its cycle count is reached (not every cycle: each wake-up costs
+        # the cycle thread a GIL hand-over).
+        if self._waiting_for and self.cycles >= min(self._waiting_for):
+            self._cycle_done.notify_all()
 
     def _read_feedback(self, dt: float) -> None:
         for c in self._ctl:
@@ -764,6 +790,10 @@ class DriverCycle:
                 self._send(d.mode_rpdo.cob_id, d.encode_mode(c.mode_wanted))
 
     # ---- benchmark helpers --------------------------------------------------------------------
+    def reset_timing(self) -> None:
+        """Start a new window of timing samples (record_timing decides whether they are taken)."""
+        self.timing = _Timing()
+
     def timing_stats(self) -> dict[str, float]:
         errs = np.abs(np.array(self.timing.period_errors)) * 1e6
         comp = np.array(self.timing.complete, dtype=bool)
@@ -772,4 +802,6 @@ class DriverCycle:
         return {"cycles": int(errs.size), "complete_fraction": float(comp[1:].mean()) if comp.size > 1 else 0.0,
                 "period_err_us_median": float(np.median(errs)), "period_err_us_p99": float(np.percentile(errs, 99)),
                 "period_err_us_max": float(errs.max()),
-                "compute_us_median": float(np.median(self.timing.compute) * 1e6)}
+                "compute_us_median": float(np.median(self.timing.compute) * 1e6),
+                "wake_margin_us_median": float(np.median(self.timing.margin) * 1e6),
+                "wake_margin_us_max": float(np.max(self.timing.margin) * 1e6)}

@@ -16,7 +16,8 @@ Topics (relative names: a namespace moves them), QoS reliable, depth 1 (commands
   pub  /diagnostics          diagnostic_msgs/DiagnosticArray  per device and the bus, at diagnostics_rate
   srv  vsm/recover           std_srvs/Trigger                 clear a fault, re-enable at the measured positions
 The cycle (vsm_control.driver.cycle) runs in its own thread; this node only moves data between
-ROS and it. With `simulate:=true` the node starts vsm_sim's simulated devices in this process on
+ROS and it. The state topics are published from a thread the cycle wakes (every n-th cycle, right
+after its RPDOs: vsm_control.driver.publishing), so publishing never competes with the next SYNC. With `simulate:=true` the node starts vsm_sim's simulated devices in this process on
 the same (virtual) bus: the driver's code path does not change.
 """
 from __future__ import annotations
@@ -40,6 +41,7 @@ from vsm_control.canbus.config import BusConfigError, load_bus_config
 from vsm_control.canbus.devices import DeviceConfigurationError
 from vsm_control.canbus.network import RigBus
 from vsm_control.driver.cycle import FAULT, CycleSnapshot, DriverCycle, DriverFault
+from vsm_control.driver.publishing import CyclePublisher
 from vsm_control.driver.safety import CommandRejected, load_safety_limits
 from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, DriveState, LoadCommand, RigState
@@ -51,6 +53,12 @@ NAN3 = [math.nan] * 3
 NAN2 = [math.nan] * 2
 REJECT_LOG_PERIOD = 1.0            # [s] throttle of the rejected-command log line
 WARN_COMPLETE_FRACTION = 0.99      # below this share of complete cycles the bus state is WARNING
+
+
+def cycles_per_publication(rate: float, cycle_period: float) -> int:
+    """Driver cycles between two publications: the fewest that keep the rate at most `rate` [Hz]
+    (at least 1: at most once a cycle)."""
+    return max(1, math.ceil(1.0 / (rate * cycle_period) - 1e-9))
 
 
 def _descriptor(description: str, read_only: bool = True, lo: float | None = None, hi: float | None = None,
@@ -74,6 +82,12 @@ class DriverNode(LifecycleNode):
             "bit rate [bit/s]; 0: config/can_bus.yaml", lo=0, hi=1_000_000, integer=True))
         self.declare_parameter("cycle_period", 0.0, _descriptor(
             "SYNC cycle period [s]; 0: config/can_bus.yaml (the bus-load check applies to either)", lo=0.0, hi=0.1))
+        self.declare_parameter("feedback_missed_cycles", 0, _descriptor(
+            "consecutive SYNCs without a device's cyclic TPDO before the driver faults; 0: config/can_bus.yaml",
+            lo=0, hi=10_000, integer=True))
+        self.declare_parameter("heartbeat_timeout", 0.0, _descriptor(
+            "heartbeat consumer time [s] before a silent node faults the driver; 0: config/can_bus.yaml",
+            lo=0.0, hi=10.0))
         self.declare_parameter("bus_config", "", _descriptor("bus YAML; empty: the installed config/can_bus.yaml"))
         self.declare_parameter("driver_config", "", _descriptor("driver limits YAML; empty: config/driver.yaml"))
         self.declare_parameter("rig_config", "", _descriptor("rig parameter YAML; empty: config/rig.yaml"))
@@ -93,7 +107,7 @@ class DriverNode(LifecycleNode):
         self.sim = None
         self.limits = None
         self._entities = []
-        self._timers = []
+        self._publisher: CyclePublisher | None = None
         self._rejected = 0
         self._last_reject = ""
         self._last_reject_log = -math.inf
@@ -107,7 +121,9 @@ class DriverNode(LifecycleNode):
             cfg = load_bus_config(p("bus_config").value or None)
             overrides = {k: v for k, v in (("interface", p("interface").value), ("channel", p("channel").value),
                                            ("bitrate", int(p("bitrate").value)),
-                                           ("cycle_period", float(p("cycle_period").value))) if v}
+                                           ("cycle_period", float(p("cycle_period").value)),
+                                           ("feedback_missed_cycles", int(p("feedback_missed_cycles").value)),
+                                           ("heartbeat_timeout", float(p("heartbeat_timeout").value))) if v}
             cfg = cfg.with_overrides(**overrides) if overrides else cfg
             params = load_params(p("rig_config").value or None)
             self.limits = load_safety_limits(p("driver_config").value or None, params)
@@ -233,13 +249,21 @@ class DriverNode(LifecycleNode):
             ("sub", self.create_subscription(LoadCommand, "vsm/load_command", self._on_load_command, COMMAND_QOS)),
             ("srv", self.create_service(Trigger, "vsm/recover", self._on_recover)),
         ]
-        self._timers = [self.create_timer(1.0 / rate, self._publish_state),
-                        self.create_timer(1.0 / diag_rate, self._publish_diagnostics)]
+        # Published from a thread woken by the cycle (vsm_control.driver.publishing), not by timers.
+        period = self.cycle.period
+        state_every, diag_every = cycles_per_publication(rate, period), cycles_per_publication(diag_rate, period)
+        self._publisher = CyclePublisher()
+        self._publisher.add(self.cycle, "rig_state", state_every, self._publish_state)
+        self._publisher.add(self.cycle, "diagnostics", diag_every, self._publish_diagnostics)
+        self._publisher.start()
+        self.get_logger().info(f"publishing RigState and /joint_states every {state_every} cycles "
+                               f"({1.0 / (state_every * period):g} Hz), /diagnostics every {diag_every} cycles "
+                               f"({1.0 / (diag_every * period):g} Hz)")
 
     def _destroy_ros_entities(self) -> None:
-        for t in self._timers:
-            self.destroy_timer(t)
-        self._timers = []
+        if self._publisher is not None:
+            self._publisher.stop()
+        self._publisher = None
         for kind, entity in self._entities:
             if kind == "pub":
                 self.destroy_lifecycle_publisher(entity)
@@ -309,7 +333,7 @@ class DriverNode(LifecycleNode):
 
     # ---- publishing -----------------------------------------------------------------------------
     def _publish_state(self) -> None:
-        if self.cycle is None:
+        if self.cycle is None or not self.context.ok():      # shutting down (Ctrl-C): nothing to publish to
             return
         snap = self.cycle.snapshot()
         now = self.get_clock().now().to_msg()
@@ -320,7 +344,7 @@ class DriverNode(LifecycleNode):
             self.joint_pub.publish(joints)
 
     def _publish_diagnostics(self) -> None:
-        if self.cycle is None:
+        if self.cycle is None or not self.context.ok():
             return
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -341,6 +365,8 @@ class _RosLogHandler(logging.Handler):
                 and record.getMessage().startswith("driver FAULT"):
             return                          # the node logs faults itself (_on_fault)
         text = f"[{record.name}] {record.getMessage()}"
+        if record.exc_info and record.exc_info[1] is not None:
+            text += f": {type(record.exc_info[1]).__name__}: {record.exc_info[1]}"
         if record.levelno >= logging.ERROR:
             self._logger.error(text)
         elif record.levelno >= logging.WARNING:
