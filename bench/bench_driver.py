@@ -65,7 +65,7 @@ def _timer_baseline(cfg, period: float, seconds: float) -> float:
     from vsm_control.driver.cycle import wake_margin_policy
     from vsm_control.driver.timing import DeadlineWaiter
 
-    waiter = DeadlineWaiter(wake_margin_policy(cfg))
+    waiter = DeadlineWaiter(wake_margin_policy(cfg, period))
     errs = []
     deadline = time.monotonic() + period
     end = deadline + seconds

@@ -47,6 +47,7 @@ cycle:
   wake:
     margin_min: 0.0003        # [s]
     margin_max: 0.0008        # [s] at most 40 % of a core at 500 Hz spent spinning
+    max_spin_share: 0.4       # both margins are capped at this share of the cycle period (a 1 kHz cycle: 0.4 ms)
     quantile: 0.995
     guard: 0.00005            # [s]
     window: 1000              # wake-ups (2 s at 500 Hz)

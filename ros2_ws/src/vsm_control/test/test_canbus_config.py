@@ -70,7 +70,7 @@ def test_overrides_are_validated_too():
     cfg = load_bus_config()
     assert cfg.with_overrides(channel="can0", interface="socketcan").interface == "socketcan"
     with pytest.raises(BusConfigError):
-        cfg.with_overrides(wake_margin_max=1.0)
+        cfg.with_overrides(wake_margin_min=0.002)
 
 
 def test_missing_file_is_a_clear_error(tmp_path: Path):

@@ -115,6 +115,10 @@ def test_the_policy_comes_from_the_bus_configuration():
     p = wake_margin_policy(cfg)
     assert (p.margin_min, p.margin_max, p.hold) == (cfg.wake_margin_min, cfg.wake_margin_max, cfg.wake_hold)
     assert p.run_switch_interval == cfg.gil_switch_interval
+    # A shorter cycle caps the margins at max_spin_share of its period.
+    fast = wake_margin_policy(cfg, 0.001)
+    assert fast.margin_max == pytest.approx(cfg.wake_max_spin_share * 0.001)
+    assert fast.margin_min <= fast.margin_max and fast.hold <= fast.margin_max
 
 
 class FakeCycle:

@@ -147,6 +147,7 @@ class BusConfig:
     wake_margin_window: int
     wake_margin_update_every: int
     wake_hold: float
+    wake_max_spin_share: float
     spin_switch_interval: float
     timer_slack_ns: int
     sched_fifo_priority: int
@@ -355,6 +356,7 @@ def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None
         wake_margin_update_every=int(_positive(_require(wake, "update_every", "cycle.wake"),
                                                "cycle.wake.update_every")),
         wake_hold=float(_require(wake, "hold", "cycle.wake")),
+        wake_max_spin_share=float(_require(wake, "max_spin_share", "cycle.wake")),
         spin_switch_interval=_positive(_require(wake, "spin_switch_interval", "cycle.wake"),
                                        "cycle.wake.spin_switch_interval"),
         timer_slack_ns=int(_require(cyc, "timer_slack_ns", "cycle")),
@@ -415,8 +417,10 @@ def _validate_bus(cfg: BusConfig) -> None:
             raise BusConfigError(f"{module.name}: expected {n} channel(s) of {q}, found {quantities.count(q)}")
     if cfg.heartbeat_timeout <= cfg.heartbeat_period:
         raise BusConfigError("heartbeat.consumer_timeout must exceed the producer period")
-    if not 0.0 <= cfg.wake_margin_min <= cfg.wake_margin_max < cfg.cycle_period / 2:
-        raise BusConfigError("cycle.wake: need 0 <= margin_min <= margin_max < cycle_period / 2")
+    if not 0.0 <= cfg.wake_margin_min <= cfg.wake_margin_max:
+        raise BusConfigError("cycle.wake: need 0 <= margin_min <= margin_max")
+    if not 0.0 < cfg.wake_max_spin_share < 1.0:
+        raise BusConfigError("cycle.wake: max_spin_share must be in (0, 1)")
     if not 0.0 < cfg.wake_margin_quantile <= 1.0 or cfg.wake_margin_guard < 0.0:
         raise BusConfigError("cycle.wake: quantile must be in (0, 1] and guard >= 0")
     if not 0.0 <= cfg.wake_hold <= cfg.wake_margin_max:
