@@ -45,14 +45,14 @@ cycle:
   # wake-ups plus `guard`, at least margin_min; back to margin_min when margin_max would not cover
   # it. Spinning costs CPU (margin / period of one core), so margin_max bounds it.
   wake:
-    margin_min: 0.0003        # [s]
+    margin_min: 0.0001        # [s] what a prompt host needs (and the fallback when margin_max cannot cover the lateness)
     margin_max: 0.0008        # [s] at most 40 % of a core at 500 Hz spent spinning
     max_spin_share: 0.4       # both margins are capped at this share of the cycle period (a 1 kHz cycle: 0.4 ms)
     quantile: 0.995
     guard: 0.00005            # [s]
     window: 1000              # wake-ups (2 s at 500 Hz)
     update_every: 100         # wake-ups between margin updates
-    hold: 0.00015             # [s] the end of the spin, GIL held (covers one forced GIL switch)
+    hold: 0.0001              # [s] the end of the spin, GIL held: no other thread starts work just before the SYNC
     spin_switch_interval: 0.005  # [s] GIL switch interval while spinning: no thread can take the GIL before the SYNC
   gc_freeze: true             # gc.freeze() at cycle start: the long-lived objects (object dictionaries...) leave the GC scans
   complete_window: 500        # cycles over which cycle_complete_fraction is reported
