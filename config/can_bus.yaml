@@ -45,7 +45,7 @@ cycle:
   # wake-ups plus `guard`, at least margin_min; back to margin_min when margin_max would not cover
   # it. Spinning costs CPU (margin / period of one core), so margin_max bounds it.
   wake:
-    margin_min: 0.0001        # [s] what a prompt host needs (and the fallback when margin_max cannot cover the lateness)
+    margin_min: 0.0003        # [s] covers the typical wake-up here (and the fallback when margin_max cannot cover the lateness)
     margin_max: 0.0008        # [s] at most 40 % of a core at 500 Hz spent spinning
     max_spin_share: 0.4       # both margins are capped at this share of the cycle period (a 1 kHz cycle: 0.4 ms)
     quantile: 0.995
