@@ -62,10 +62,9 @@ logging.getLogger("canopen").setLevel(logging.WARNING)
 def _timer_baseline(cfg, period: float, seconds: float) -> float:
     """p99 period error [us] of the driver's own deadline waiter with no work in between: the
     machine's timing noise as the cycle thread sees it (same wake-margin policy)."""
-    from vsm_control.driver.cycle import wake_margin_policy
-    from vsm_control.driver.timing import DeadlineWaiter
+    from vsm_control.driver.timing import DeadlineWaiter, WakeMarginPolicy
 
-    waiter = DeadlineWaiter(wake_margin_policy(cfg, period))
+    waiter = DeadlineWaiter(WakeMarginPolicy.from_bus_config(cfg, period))
     errs = []
     deadline = time.monotonic() + period
     end = deadline + seconds

@@ -18,13 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from vsm_control.demo.system import (LifecycleClient, controller_process, free_port, remote_rig_driver_process,
-                                     rig_process, wait_until)
+from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, free_port,
+                                     remote_rig_driver_process, rig_process, wait_until)
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import InjectFault
 
@@ -48,7 +47,7 @@ class RigSystem(Node):
         self.create_subscription(ActuatorCommand, "vsm/actuator_command", self.commands.append, QOS)
         self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
         self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
-        self._spin_executor: SingleThreadedExecutor | None = None
+        self._spinner = NodeSpinner(self)
         self.lifecycle = LifecycleClient(self, spin=self.spin)
         self.recover_client = self.create_client(Trigger, "vsm/recover")
         self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
@@ -65,11 +64,7 @@ class RigSystem(Node):
 
     # -- waiting ---------------------------------------------------------------------------------
     def spin(self, timeout: float = 0.01) -> None:
-        # One executor for the node's lifetime (rclpy.spin_once(node) re-adds the node every call).
-        if self._spin_executor is None:
-            self._spin_executor = SingleThreadedExecutor()
-            self._spin_executor.add_node(self)
-        self._spin_executor.spin_once(timeout_sec=timeout)
+        self._spinner(timeout)
 
     def wait(self, condition, timeout: float, what: str) -> None:
         wait_until(condition, timeout, self.spin, what)

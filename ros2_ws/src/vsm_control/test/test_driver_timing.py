@@ -8,7 +8,6 @@ import threading
 import pytest
 
 from vsm_control.canbus.config import load_bus_config
-from vsm_control.driver.cycle import wake_margin_policy
 from vsm_control.driver.publishing import CyclePublisher
 from vsm_control.driver.timing import DeadlineWaiter, WakeMarginPolicy
 
@@ -112,11 +111,11 @@ def test_inconsistent_policies_are_refused(bad):
 
 def test_the_policy_comes_from_the_bus_configuration():
     cfg = load_bus_config()
-    p = wake_margin_policy(cfg)
+    p = WakeMarginPolicy.from_bus_config(cfg)
     assert (p.margin_min, p.margin_max, p.hold) == (cfg.wake_margin_min, cfg.wake_margin_max, cfg.wake_hold)
     assert p.run_switch_interval == cfg.gil_switch_interval
     # A shorter cycle caps the margins at max_spin_share of its period.
-    fast = wake_margin_policy(cfg, 0.001)
+    fast = WakeMarginPolicy.from_bus_config(cfg, 0.001)
     assert fast.margin_max == pytest.approx(cfg.wake_max_spin_share * 0.001)
     assert fast.margin_min <= fast.margin_max and fast.hold <= fast.margin_max
 

@@ -30,14 +30,14 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from vsm_control.demo import report
 from vsm_control.demo.recorder import McapRecorder
-from vsm_control.demo.system import (LifecycleClient, controller_process, driver_process, free_port,
+from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, driver_process, free_port,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_control.model import gait, stiffness
 from vsm_control.model.params import config_path, load_params, load_yaml
@@ -78,19 +78,14 @@ class DemoNode(Node):
         self.rig_state: RigState | None = None
         self.controller_state: ControllerState | None = None
         self.command: ActuatorCommand | None = None
-        self._spin_executor: SingleThreadedExecutor | None = None
+        self._spinner = NodeSpinner(self)
         self.create_subscription(RigState, "vsm/rig_state", lambda m: setattr(self, "rig_state", m), QOS)
         self.create_subscription(ControllerState, "vsm/controller_state",
                                  lambda m: setattr(self, "controller_state", m), QOS)
         self.create_subscription(ActuatorCommand, "vsm/actuator_command", lambda m: setattr(self, "command", m), QOS)
 
     def spin(self, timeout: float = 0.005) -> None:
-        # One executor for the node's lifetime: rclpy.spin_once(node) adds and removes the node on
-        # the global executor at every call, which costs more CPU than the callbacks themselves.
-        if self._spin_executor is None:
-            self._spin_executor = SingleThreadedExecutor()
-            self._spin_executor.add_node(self)
-        self._spin_executor.spin_once(timeout_sec=timeout)
+        self._spinner(timeout)
 
     def publish(self, pitch: float, torque: float, phase: str, stiffness_targets) -> None:
         sp = StiffnessSetpoint()

@@ -19,6 +19,7 @@ import rclpy
 from ament_index_python.packages import get_package_prefix
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.executors import SingleThreadedExecutor
 
 from vsm_control.model.params import config_path
 
@@ -122,6 +123,19 @@ def controller_process(log_dir: Path, params_file: str = "controller.yaml", extr
     return ManagedProcess("controller", [executable("vsm_control", "controller"), "--ros-args",
                                          "--params-file", ros_params_file(params_file), *extra],
                           log_dir / "controller.log")
+
+
+class NodeSpinner:
+    """`spinner(timeout)` runs one node's ready callbacks with an executor of its own. Why not
+    rclpy.spin_once(node): that adds and removes the node on the global executor at every call,
+    which costs more CPU than the callbacks themselves."""
+
+    def __init__(self, node):
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(node)
+
+    def __call__(self, timeout: float) -> None:
+        self._executor.spin_once(timeout_sec=timeout)
 
 
 def wait_until(condition: Callable[[], bool], timeout: float, spin: Callable[[], None], what: str) -> None:

@@ -58,20 +58,6 @@ TIMING_SAMPLES = 200_000        # period errors kept for the benchmark
 REACTION_PENDING = "fault reaction still in progress"
 
 
-def wake_margin_policy(cfg, period: float | None = None) -> WakeMarginPolicy:
-    """The deadline waiter's settings from config/can_bus.yaml cycle.wake (and gil_switch_interval),
-    for a cycle `period` [s] (default: the configured one): the margins are capped at
-    max_spin_share of the period, so a shorter cycle spins less."""
-    period = cfg.cycle_period if period is None else period
-    margin_max = min(cfg.wake_margin_max, cfg.wake_max_spin_share * period)
-    return WakeMarginPolicy(margin_min=min(cfg.wake_margin_min, margin_max), margin_max=margin_max,
-                            quantile=cfg.wake_margin_quantile, guard=cfg.wake_margin_guard,
-                            window=cfg.wake_margin_window, update_every=cfg.wake_margin_update_every,
-                            hold=min(cfg.wake_hold, margin_max),
-                            spin_switch_interval=cfg.spin_switch_interval,
-                            run_switch_interval=cfg.gil_switch_interval)
-
-
 class DriverFault(RuntimeError):
     """The driver is (or went) into FAULT; the message is the reason."""
 
@@ -205,7 +191,7 @@ class DriverCycle:
         self._sensor_age = math.inf
         self._warnings: tuple[str, ...] = ()
         self._prev_switch_interval: float | None = None
-        self.waiter = DeadlineWaiter(wake_margin_policy(self.cfg, self.period), clock=clock)
+        self.waiter = DeadlineWaiter(WakeMarginPolicy.from_bus_config(self.cfg, self.period), clock=clock)
 
     # ---- public API (thread-safe) -------------------------------------------------------------
     @property

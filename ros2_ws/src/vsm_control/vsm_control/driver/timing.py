@@ -38,6 +38,18 @@ class WakeMarginPolicy:
     spin_switch_interval: float  # [s] sys.setswitchinterval while spinning before the deadline
     run_switch_interval: float   # [s] sys.setswitchinterval for the rest of the cycle
 
+    @classmethod
+    def from_bus_config(cls, cfg, period: float | None = None) -> "WakeMarginPolicy":
+        """From config/can_bus.yaml cycle.wake (and gil_switch_interval) for a cycle `period` [s]
+        (default: the configured one): the margins are capped at max_spin_share of the period,
+        so a shorter cycle spins less."""
+        period = cfg.cycle_period if period is None else period
+        margin_max = min(cfg.wake_margin_max, cfg.wake_max_spin_share * period)
+        return cls(margin_min=min(cfg.wake_margin_min, margin_max), margin_max=margin_max,
+                   quantile=cfg.wake_margin_quantile, guard=cfg.wake_margin_guard, window=cfg.wake_margin_window,
+                   update_every=cfg.wake_margin_update_every, hold=min(cfg.wake_hold, margin_max),
+                   spin_switch_interval=cfg.spin_switch_interval, run_switch_interval=cfg.gil_switch_interval)
+
     def __post_init__(self):
         if not 0.0 <= self.margin_min <= self.margin_max:
             raise ValueError("wake margin: need 0 <= margin_min <= margin_max")
@@ -61,8 +73,6 @@ class DeadlineWaiter:
         self.margin = policy.margin_min
         self._lateness: deque = deque(maxlen=policy.window)
         self._since_update = 0
-        self.spin_seconds = 0.0      # total busy-waiting time [s] (CPU the margin costs)
-        self.wakeups = 0
         self.saturated = False       # the lateness quantile exceeded margin_max at the last update
 
     def wait(self, deadline: float) -> None:
@@ -74,7 +84,6 @@ class DeadlineWaiter:
             self.sleep(wake_at - now)
             now = clock()
             self._note_lateness(now - wake_at)
-        start = now
         hold_from = deadline - self.policy.hold
         while now < hold_from:
             self.sleep(0)           # releases the GIL: the receive threads keep running
@@ -83,7 +92,6 @@ class DeadlineWaiter:
             sys.setswitchinterval(self.policy.spin_switch_interval)
         while now < deadline:
             now = clock()
-        self.spin_seconds += now - start
 
     def after_sync(self) -> None:
         """The time-critical part is over: let the other threads have the GIL as usual."""
@@ -92,7 +100,6 @@ class DeadlineWaiter:
 
     def _note_lateness(self, late: float) -> None:
         self._lateness.append(late)
-        self.wakeups += 1
         self._since_update += 1
         if self._since_update >= self.policy.update_every:
             self._since_update = 0
