@@ -19,13 +19,12 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from common import percentile
+from vsm_control import topics
 from vsm_control.demo.system import ManagedProcess, executable, ros_params_file, wait_until
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, StiffnessSetpoint
 
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 LATENCY_SAMPLES = 400
 RATES = (50.0, 100.0, 200.0, 400.0, 800.0, 1600.0)   # [Hz] tried for the sustained rate
 RATE_WINDOW = 3.0                                   # [s] per rate
@@ -34,13 +33,13 @@ RATE_WINDOW = 3.0                                   # [s] per rate
 class Probe(Node):
     def __init__(self):
         super().__init__("vsm_controller_bench")
-        self.pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
+        self.pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.MONITOR_QOS)
         self.received: list[float] = []
         self.states = 0
-        self.create_subscription(ActuatorCommand, "vsm/actuator_command",
-                                 lambda _m: self.received.append(time.perf_counter()), QOS)
-        self.create_subscription(ControllerState, "vsm/controller_state",
-                                 lambda _m: setattr(self, "states", self.states + 1), QOS)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND,
+                                 lambda _m: self.received.append(time.perf_counter()), topics.MONITOR_QOS)
+        self.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                 lambda _m: setattr(self, "states", self.states + 1), topics.MONITOR_QOS)
 
     def send(self, k: int) -> float:
         sp = StiffnessSetpoint()

@@ -144,13 +144,14 @@ def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
 CONTROLLER_PROCESS = r"""
 import math, sys, time
 import rclpy
+from vsm_control import topics
 from vsm_interfaces.msg import ActuatorCommand, RigState
 q0 = [float(v) for v in sys.argv[1:4]]; seconds = float(sys.argv[4]); rate, amp, freq = map(float, sys.argv[5:8])
 rclpy.init()
 node = rclpy.create_node("bench_controller")
-pub = node.create_publisher(ActuatorCommand, "vsm/actuator_command", 1)
+pub = node.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
 received = []
-node.create_subscription(RigState, "vsm/rig_state", lambda m: received.append(m.cycle_counter), 10)
+node.create_subscription(RigState, topics.RIG_STATE, lambda m: received.append(m.cycle_counter), topics.MONITOR_QOS)
 t0 = time.monotonic()
 def tick():
     t = time.monotonic() - t0
@@ -287,9 +288,9 @@ def _run_1khz(cfg) -> dict:
         cycle = DriverCycle(bus, limits)
         cycle.start()
         cycle.enable()
-        rig_pub = node.create_publisher(RigState, "vsm/rig_state", 10)
-        joint_pub = node.create_publisher(JointState, "/joint_states", 10)
-        diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        rig_pub = node.create_publisher(RigState, topics.RIG_STATE, topics.STATE_QOS)
+        joint_pub = node.create_publisher(JointState, topics.JOINT_STATES, topics.STATE_QOS)
+        diag_pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.STATE_QOS)
 
         def on_command(msg):
             try:
@@ -310,7 +311,7 @@ def _run_1khz(cfg) -> dict:
             arr.status = build_diagnostics(cycle.snapshot(), bus, limits)
             diag_pub.publish(arr)
 
-        node.create_subscription(ActuatorCommand, "vsm/actuator_command", on_command, 1)
+        node.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, on_command, topics.COMMAND_QOS)
         publisher = CyclePublisher()
         publisher.add(cycle, "rig_state", cycles_per_publication(limits.rig_state_rate, fast.cycle_period),
                       publish_state)

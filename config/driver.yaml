@@ -30,9 +30,9 @@ enable:
   disable_timeout: 1.0          # [s] deactivate: quick stop + disable voltage must finish in this time
 
 ros:
-  # [Hz] RigState and /joint_states. Every rclpy callback costs ~0.5 ms of the process's GIL here
-  # (measured, SingleThreadedExecutor), time the 500 Hz cycle thread needs: 50 Hz keeps the ROS
-  # side near 5 % of it while the controller (100 Hz) still sees a state at most 20 ms old.
-  rig_state_rate: 50.0
+  # [Hz] RigState and joint_states (the one place this rate is set; the driver's rig_state_rate
+  # parameter overrides it). 100 Hz matches the controller's command rate, so each control step
+  # sees a state at most 10 ms old; published from the cycle-locked thread of driver/publishing.py.
+  rig_state_rate: 100.0
   diagnostics_rate: 2.0         # [Hz] /diagnostics
   stale_sensor_age: 0.01        # [s] sensor feedback older than this is reported WARN on /diagnostics

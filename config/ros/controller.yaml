@@ -1,6 +1,7 @@
 # ROS parameters of the controller node (ros2 run vsm_control controller --ros-args --params-file ...).
 # Units SI. Rig geometry, springs and limits come from config/rig.yaml (parameter rig_config).
-vsm_controller:
+# Keyed /** so the file applies to the node under any name or namespace (-r __ns:=/rig1).
+/**:
   ros__parameters:
     rig_config: ""              # empty: the installed config/rig.yaml
     objective: auto             # auto | pitch_stiffness | roll_stiffness | weighted_fit | min_energy | min_force

@@ -1,10 +1,9 @@
 # ROS parameters of the driver on the real rig. Interface and channel are usually given on the
 # command line (ros2 launch vsm_control real_rig.launch.py channel:=can0).
-vsm_driver:
+# Keyed /** so the file applies to the node under any name or namespace (-r __ns:=/rig1).
+/**:
   ros__parameters:
     interface: socketcan
     channel: can0
     bitrate: 1000000          # [bit/s] (socketcan: set with `ip link`; the driver checks the bus load against it)
     simulate: false
-    rig_state_rate: 100.0     # [Hz]
-    diagnostics_rate: 2.0     # [Hz]

@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from vsm_control import topics
 from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, free_port,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import InjectFault
 
-QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
 SERVICE_TIMEOUT = 20.0      # [s]
 
@@ -41,15 +40,15 @@ class RigSystem(Node):
         self.controller_state: ControllerState | None = None
         self.commands: list[ActuatorCommand] = []
         self.rig_states_seen = 0
-        self.create_subscription(RigState, "vsm/rig_state", self._on_rig_state, QOS)
-        self.create_subscription(ControllerState, "vsm/controller_state",
-                                 lambda m: setattr(self, "controller_state", m), QOS)
-        self.create_subscription(ActuatorCommand, "vsm/actuator_command", self.commands.append, QOS)
-        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
-        self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
+        self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.MONITOR_QOS)
+        self.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                 lambda m: setattr(self, "controller_state", m), topics.MONITOR_QOS)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, self.commands.append, topics.MONITOR_QOS)
+        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
+        self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self._spinner = NodeSpinner(self)
         self.lifecycle = LifecycleClient(self, spin=self.spin)
-        self.recover_client = self.create_client(Trigger, "vsm/recover")
+        self.recover_client = self.create_client(Trigger, topics.RECOVER)
         self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
         self.rig = rig_process(log_dir, self.port, ros=True)
         self.driver = self._driver_process()

@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from vsm_control import topics
 from vsm_control.canbus import cia402
 from vsm_control.driver.node import DriverNode
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
@@ -39,12 +40,12 @@ class RosBench:
         self.rig_states: list[RigState] = []
         self.joints: list[JointState] = []
         self.diags: list[DiagnosticArray] = []
-        self.probe.create_subscription(RigState, "vsm/rig_state", self.rig_states.append, 10)
-        self.probe.create_subscription(JointState, "/joint_states", self.joints.append, 10)
-        self.probe.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 10)
-        self.cmd = self.probe.create_publisher(ActuatorCommand, "vsm/actuator_command", 1)
-        self.load = self.probe.create_publisher(LoadCommand, "vsm/load_command", 1)
-        self.recover = self.probe.create_client(Trigger, "vsm/recover")
+        self.probe.create_subscription(RigState, topics.RIG_STATE, self.rig_states.append, topics.MONITOR_QOS)
+        self.probe.create_subscription(JointState, topics.JOINT_STATES, self.joints.append, topics.MONITOR_QOS)
+        self.probe.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diags.append, topics.MONITOR_QOS)
+        self.cmd = self.probe.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
+        self.load = self.probe.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
+        self.recover = self.probe.create_client(Trigger, topics.RECOVER)
         self.change_state = self.probe.create_client(ChangeState, "/vsm_driver/change_state")
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)

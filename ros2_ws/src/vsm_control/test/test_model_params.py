@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
+from vsm_control import config as C
 from vsm_control.model import params as P
 
 
 @pytest.fixture(scope="module")
 def raw():
-    return yaml.safe_load(P.config_path("rig.yaml").read_text())
+    return yaml.safe_load(C.config_path("rig.yaml").read_text())
 
 
 def test_default_rig_values():
@@ -105,20 +106,22 @@ def test_config_dir_env_override(tmp_path, monkeypatch, raw):
     data = copy.deepcopy(raw)
     data["geometry"]["u"] = [0.0, 0.0, -0.25]
     (tmp_path / "rig.yaml").write_text(yaml.safe_dump(data))
-    monkeypatch.setenv(P.CONFIG_ENV_VAR, str(tmp_path))
-    assert P.config_dir() == tmp_path
+    monkeypatch.setenv(C.CONFIG_ENV_VAR, str(tmp_path))
+    assert C.config_dir() == tmp_path
     p = P.load_params()
     assert p.u[2] == -0.25 and np.allclose(p.zero_pose_lengths, 0.25)
     with pytest.raises(FileNotFoundError):
-        P.config_path("no_such_file.yaml")
-    monkeypatch.setenv(P.CONFIG_ENV_VAR, str(tmp_path / "missing"))
+        C.config_path("no_such_file.yaml")
+    # An overlay: files absent from VSM_CONFIG_DIR come from the installed/source config.
+    assert C.config_path("can_bus.yaml").parent != tmp_path and C.config_path("rig.yaml") == tmp_path / "rig.yaml"
+    monkeypatch.setenv(C.CONFIG_ENV_VAR, str(tmp_path / "missing"))
     with pytest.raises(FileNotFoundError):
-        P.config_dir()
+        C.config_dir()
 
 
 def test_config_dir_default_is_repo_config(monkeypatch):
-    monkeypatch.delenv(P.CONFIG_ENV_VAR, raising=False)
+    monkeypatch.delenv(C.CONFIG_ENV_VAR, raising=False)
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
-    d = P.config_dir()
+    d = C.config_dir()
     assert (d / "rig.yaml").is_file() and (d / "gait_stance.yaml").is_file()
     assert os.path.basename(os.path.normpath(d)) == "config"

@@ -52,8 +52,8 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-import yaml
 
+from vsm_control.config import config_path, load_yaml
 from vsm_control.model import params as model_params, quasistatic, spring as model_spring
 from vsm_control.model.kinematics import leg_geometry_scalar
 
@@ -82,18 +82,13 @@ class SimulationDiverged(RuntimeError):
 # parameters of config/sim.yaml
 # --------------------------------------------------------------------------------------------
 def sim_config_path() -> Path:
-    """Path of config/sim.yaml (resolved like the model resolves config/rig.yaml)."""
-    return Path(model_params.config_path("sim.yaml"))
+    """Path of config/sim.yaml (resolved by vsm_control.config)."""
+    return Path(config_path("sim.yaml"))
 
 
 def load_sim_config(path=None) -> dict:
     """The raw mapping of config/sim.yaml (or `path`)."""
-    p = Path(path) if path is not None else sim_config_path()
-    with open(p, "r", encoding="utf-8") as fh:
-        cfg = yaml.safe_load(fh)
-    if not isinstance(cfg, dict):
-        raise ValueError(f"{p}: not a YAML mapping")
-    return cfg
+    return load_yaml(Path(path) if path is not None else sim_config_path())
 
 
 def _pos_float(section: str, cfg: Mapping, key: str, allow_zero: bool = False) -> float:

@@ -19,6 +19,8 @@ import canopen
 import yaml
 from canopen.objectdictionary import ObjectDictionary
 
+from vsm_control.config import config_path
+
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 #: Roles a device can have on the rig bus.
@@ -202,9 +204,7 @@ class BusConfig:
 
 
 def default_config_path() -> Path:
-    """config/can_bus.yaml as resolved by the model library's config lookup."""
-    from vsm_control.model.params import config_path
-
+    """config/can_bus.yaml as resolved by vsm_control.config."""
     return Path(config_path(CONFIG_FILE))
 
 

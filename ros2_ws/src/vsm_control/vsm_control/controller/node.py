@@ -21,8 +21,8 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 
+from vsm_control import topics
 from vsm_control.controller.logic import (
     CONFIG_OBJECTIVES, MODE_COMPLIANT, MODE_HOLD_POSE, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
@@ -31,8 +31,6 @@ from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import SolveInverse
 
-COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 MODES = {"compliant": MODE_COMPLIANT, "hold_pose": MODE_HOLD_POSE}
 
 
@@ -84,11 +82,11 @@ class ControllerNode(Node):
             stiffness_weights=weights if any(weights) else None))
         self._rejected: tuple[int, str, Setpoint] | None = None
 
-        self.command_pub = self.create_publisher(ActuatorCommand, "vsm/actuator_command", COMMAND_QOS)
-        self.state_pub = self.create_publisher(ControllerState, "vsm/controller_state", STATE_QOS)
-        self.create_subscription(StiffnessSetpoint, "vsm/stiffness_setpoint", self._on_setpoint, STATE_QOS)
-        self.create_subscription(RigState, "vsm/rig_state", self._on_rig_state, STATE_QOS)
-        self.create_service(SolveInverse, "vsm/solve_inverse", self._on_solve)
+        self.command_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
+        self.state_pub = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.STATE_QOS)
+        self.create_subscription(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, self._on_setpoint, topics.COMMAND_QOS)
+        self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.STATE_QOS)
+        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_parameter_setpoint({})
         period = 1.0 / self.get_parameter("command_rate").value

@@ -32,18 +32,18 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from vsm_control import topics
 from vsm_control.demo import report
 from vsm_control.demo.recorder import McapRecorder
 from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, driver_process, free_port,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_control.model import gait, stiffness
-from vsm_control.model.params import config_path, load_params, load_yaml
+from vsm_control.config import config_path, load_yaml
+from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 PHASE_OBJECTIVES = {"predefined_stiffness": StiffnessSetpoint.OBJECTIVE_WEIGHTED_FIT,
                     "energy_optimal": StiffnessSetpoint.OBJECTIVE_MIN_ENERGY}
 
@@ -73,16 +73,16 @@ class Progress:
 class DemoNode(Node):
     def __init__(self):
         super().__init__("vsm_gait_demo")
-        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, "vsm/stiffness_setpoint", QOS)
-        self.load_pub = self.create_publisher(LoadCommand, "vsm/load_command", QOS)
+        self.setpoint_pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
+        self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self.rig_state: RigState | None = None
         self.controller_state: ControllerState | None = None
         self.command: ActuatorCommand | None = None
         self._spinner = NodeSpinner(self)
-        self.create_subscription(RigState, "vsm/rig_state", lambda m: setattr(self, "rig_state", m), QOS)
-        self.create_subscription(ControllerState, "vsm/controller_state",
-                                 lambda m: setattr(self, "controller_state", m), QOS)
-        self.create_subscription(ActuatorCommand, "vsm/actuator_command", lambda m: setattr(self, "command", m), QOS)
+        self.create_subscription(RigState, topics.RIG_STATE, lambda m: setattr(self, "rig_state", m), topics.MONITOR_QOS)
+        self.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                 lambda m: setattr(self, "controller_state", m), topics.MONITOR_QOS)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, lambda m: setattr(self, "command", m), topics.MONITOR_QOS)
 
     def spin(self, timeout: float = 0.005) -> None:
         self._spinner(timeout)
@@ -191,9 +191,10 @@ def run(args) -> int:
         print("[demo] waiting for the driver ...", file=sys.stderr)
         lifecycle.wait_ready(args.startup_timeout)
         recorder = McapRecorder(node, out / "gait_demo.mcap", {
-            "/vsm/rig_state": RigState, "/vsm/controller_state": ControllerState,
-            "/vsm/actuator_command": ActuatorCommand, "/vsm/stiffness_setpoint": StiffnessSetpoint,
-            "/vsm/load_command": LoadCommand, "/joint_states": JointState, "/diagnostics": DiagnosticArray})
+            topics.RIG_STATE: RigState, topics.CONTROLLER_STATE: ControllerState,
+            topics.ACTUATOR_COMMAND: ActuatorCommand, topics.STIFFNESS_SETPOINT: StiffnessSetpoint,
+            topics.LOAD_COMMAND: LoadCommand, topics.JOINT_STATES: JointState, topics.DIAGNOSTICS: DiagnosticArray},
+            qos=topics.MONITOR_QOS)
         if not lifecycle.transition("configure"):
             raise RuntimeError("driver configure failed (see logs/driver.log)")
         if not lifecycle.transition("activate"):

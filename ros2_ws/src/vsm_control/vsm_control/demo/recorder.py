@@ -59,7 +59,9 @@ def message_definition(type_name: str) -> str:
 
 
 class McapRecorder:
-    """Subscribes `topics` ({topic: message class}) on `node` and writes them to `path`."""
+    """Subscribes `topics` ({topic: message class}) on `node` and writes them to `path`; a bag
+    channel is named by the topic's fully qualified name (relative names resolved in the node's
+    namespace, as `ros2 bag record` names them)."""
 
     def __init__(self, node, path: Path, topics: dict, qos=10):
         self._lock = threading.Lock()
@@ -73,7 +75,7 @@ class McapRecorder:
             module = cls.__module__.split(".")[0]
             type_name = f"{module}/msg/{cls.__name__}"
             schema = self._writer.register_schema(type_name, "ros2msg", message_definition(type_name).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "cdr", schema)
+            self._channels[topic] = self._writer.register_channel(node.resolve_topic_name(topic), "cdr", schema)
             self._subs.append(node.create_subscription(
                 cls, topic, lambda data, topic=topic: self._write(topic, data, node), qos, raw=True))
         self._closed = False

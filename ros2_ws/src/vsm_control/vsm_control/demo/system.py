@@ -21,7 +21,7 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.executors import SingleThreadedExecutor
 
-from vsm_control.model.params import config_path
+from vsm_control.config import config_path
 
 DRIVER_NODE = "vsm_driver"
 CONTROLLER_NODE = "vsm_controller"

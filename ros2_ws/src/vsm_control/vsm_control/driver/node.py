@@ -31,10 +31,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from vsm_control import topics
 from vsm_control.canbus import cia402
 from vsm_control.canbus.busload import BusOverloadError
 from vsm_control.canbus.config import BusConfigError, load_bus_config
@@ -46,8 +46,6 @@ from vsm_control.driver.safety import CommandRejected, load_safety_limits
 from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, DriveState, LoadCommand, RigState
 
-COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 JOINT_NAMES = ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]     # urdf/vsm_rig.urdf
 NAN3 = [math.nan] * 3
 NAN2 = [math.nan] * 2
@@ -239,15 +237,15 @@ class DriverNode(LifecycleNode):
     def _create_ros_entities(self) -> None:
         rate = self.get_parameter("rig_state_rate").value or self.limits.rig_state_rate
         diag_rate = self.get_parameter("diagnostics_rate").value or self.limits.diagnostics_rate
-        self.rig_state_pub = self.create_lifecycle_publisher(RigState, "vsm/rig_state", STATE_QOS)
-        self.joint_pub = self.create_lifecycle_publisher(JointState, "/joint_states", STATE_QOS)
-        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
+        self.rig_state_pub = self.create_lifecycle_publisher(RigState, topics.RIG_STATE, topics.STATE_QOS)
+        self.joint_pub = self.create_lifecycle_publisher(JointState, topics.JOINT_STATES, topics.STATE_QOS)
+        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.STATE_QOS)
         self._entities = [
             ("pub", self.rig_state_pub), ("pub", self.joint_pub), ("pub", self.diag_pub),
-            ("sub", self.create_subscription(ActuatorCommand, "vsm/actuator_command", self._on_actuator_command,
-                                             COMMAND_QOS)),
-            ("sub", self.create_subscription(LoadCommand, "vsm/load_command", self._on_load_command, COMMAND_QOS)),
-            ("srv", self.create_service(Trigger, "vsm/recover", self._on_recover)),
+            ("sub", self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, self._on_actuator_command,
+                                             topics.COMMAND_QOS)),
+            ("sub", self.create_subscription(LoadCommand, topics.LOAD_COMMAND, self._on_load_command, topics.COMMAND_QOS)),
+            ("srv", self.create_service(Trigger, topics.RECOVER, self._on_recover)),
         ]
         # Published from a thread woken by the cycle (vsm_control.driver.publishing), not by timers.
         period = self.cycle.period

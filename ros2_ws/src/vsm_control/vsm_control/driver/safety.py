@@ -23,10 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from vsm_control.config import config_path, load_yaml, require, section_number
 from vsm_control.model import kinematics
-from vsm_control.model.params import VSMParams, config_path, load_params
+from vsm_control.model.params import VSMParams, load_params
 
 DRIVER_CONFIG_FILE = "driver.yaml"
 PA_PER_BAR = 1e5
@@ -89,35 +89,23 @@ class SafetyLimits:
 
 
 def _positive(section: dict, key: str, where: str) -> float:
-    try:
-        value = float(section[key])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{where}.{key}: missing or not a number") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{where}.{key}: must be finite and > 0, got {value!r}")
-    return value
+    return section_number(section, key, where, positive=True)
 
 
 def _nonneg(section: dict, key: str, where: str) -> float:
-    try:
-        value = float(section[key])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{where}.{key}: missing or not a number") from None
-    if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"{where}.{key}: must be finite and >= 0, got {value!r}")
-    return value
+    return section_number(section, key, where, nonneg=True)
 
 
 def load_safety_limits(driver_config: str | Path | None = None,
                        params: VSMParams | None = None) -> SafetyLimits:
     """Combine config/driver.yaml with the rig parameters (config/rig.yaml)."""
     path = Path(driver_config) if driver_config is not None else config_path(DRIVER_CONFIG_FILE)
-    raw = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    raw = load_yaml(path)
     params = load_params() if params is None else params
     if params.load_unit is None:
         raise ValueError("rig parameters have no load_unit section (needed for the load drives)")
-    vsm, load, cmd, fb, en, ros = (raw[k] for k in ("vsm_drives", "load_drives", "command", "feedback",
-                                                    "enable", "ros"))
+    vsm, load, cmd, fb, en, ros = (require(raw, k, str(path)) for k in ("vsm_drives", "load_drives", "command",
+                                                                        "feedback", "enable", "ros"))
     lim, lu = params.limits, params.load_unit.limits
     return SafetyLimits(
         params=params,

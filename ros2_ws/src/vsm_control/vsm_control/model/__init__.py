@@ -8,7 +8,7 @@ the ankle carries ("external_torque", thesis 3.6: J†ᵀτ - f = 0; the environ
 stiffness K = -df/dx at fixed q_a [Nm/rad], positive definite when stable.
 
 params (config/rig.yaml)
-    config_dir() -> Path; config_path(name) -> Path        ($VSM_CONFIG_DIR, ament share, repo config/)
+    (config files are found and read by vsm_control.config: config_path(name), load_yaml(path))
     load_params(path=None) -> VSMParams                    frozen, validated; errors name the field
     VSMParams: base_points (3,3) s_i, platform_points (3,3) b_i, u (3,), convention, spring: SpringParams,
         limits: Limits, load_unit: LoadUnitParams, zero_pose_lengths, derive(overrides), with_spring_stroke(d0),
@@ -54,4 +54,4 @@ gait (config/gait_stance.yaml): load_stance_profile, solve_stance, run_study, ri
 cli: vsm-model {inverse, forward, stiffness, analysis, gait} [--json]  (python -m vsm_control.model.cli)
 """
 from .params import (ParameterError, Limits, LoadUnitLimits, LoadUnitParams,  # noqa: F401
-                     RigidMechanism, SpringParams, VSMParams, config_dir, config_path, load_params)
+                     RigidMechanism, SpringParams, VSMParams, load_params)

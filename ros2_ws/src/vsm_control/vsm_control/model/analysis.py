@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from .kinematics import leg_geometry_scalar
-from .params import VSMParams, config_path, load_yaml
+from vsm_control.config import config_path, load_yaml
+
+from .params import VSMParams
 from .quasistatic import solve_inverse
 
 DEFAULT_DESIGN_FILE = "design_analysis.yaml"

@@ -33,7 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from .kinematics import load_unit_leg_forces, load_unit_leg_lengths
-from .params import Limits, VSMParams, config_path, load_yaml
+from vsm_control.config import config_path, load_yaml
+
+from .params import Limits, VSMParams
 from .quasistatic import InverseResult, solve_forward, solve_forward_full, solve_inverse
 
 DEFAULT_GAIT_FILE = "gait_stance.yaml"

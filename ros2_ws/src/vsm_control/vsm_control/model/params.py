@@ -9,9 +9,8 @@ Leg indices 0..2 = thesis legs 1..3 (leg 3 = front leg on the x axis).
 Bad parameters raise :class:`ParameterError` (a ``ValueError``) whose message names the field,
 e.g. ``spring.kappa: must be > 1, got 0.9``.
 
-Config files are located by :func:`config_dir` / :func:`config_path`: the ``VSM_CONFIG_DIR``
-environment variable first, then the installed ament share directory of ``vsm_control``
-(``share/vsm_control/config``), then the repository's ``config/`` found walking up from this file.
+Config files are located and read by :mod:`vsm_control.config` (``$VSM_CONFIG_DIR`` as an overlay,
+then the installed share directory, then the repository's ``config/``).
 """
 from __future__ import annotations
 
@@ -24,129 +23,15 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
-CONFIG_ENV_VAR = "VSM_CONFIG_DIR"
+from vsm_control.config import ConfigError, config_path, load_yaml
+from vsm_control.config import array as _array, interval as _range, number as _float, require as _get
+
 DEFAULT_RIG_FILE = "rig.yaml"
 CONVENTIONS = ("intrinsic", "extrinsic")
 
-
-class ParameterError(ValueError):
-    """A rig parameter is missing or invalid; the message starts with the field's dotted name."""
-
-
-# --------------------------------------------------------------------------------------------
-# locating config files
-# --------------------------------------------------------------------------------------------
-def _candidate_config_dirs() -> list[tuple[str, Path]]:
-    candidates: list[tuple[str, Path]] = []
-    try:  # installed ROS 2 package: share/vsm_control/config
-        from ament_index_python.packages import get_package_share_directory
-
-        try:
-            candidates.append(("ament share", Path(get_package_share_directory("vsm_control")) / "config"))
-        except Exception:  # PackageNotFoundError or an unset AMENT_PREFIX_PATH
-            pass
-    except ImportError:
-        pass
-    here = Path(__file__).resolve()
-    for parent in here.parents:  # source tree: the first ancestor holding config/rig.yaml
-        if (parent / "config" / DEFAULT_RIG_FILE).is_file():
-            candidates.append(("source tree", parent / "config"))
-            break
-    return candidates
-
-
-def config_dir() -> Path:
-    """Directory holding the rig's YAML files.
-
-    Order: ``$VSM_CONFIG_DIR`` (must exist if set), the ament share dir ``share/vsm_control/config``
-    of an installed workspace, the repository ``config/`` found walking up from this file.
-    """
-    env = os.environ.get(CONFIG_ENV_VAR)
-    if env:
-        path = Path(env).expanduser()
-        if not path.is_dir():
-            raise FileNotFoundError(f"{CONFIG_ENV_VAR}={env!r} is not a directory")
-        return path
-    candidates = _candidate_config_dirs()
-    for _, path in candidates:
-        if path.is_dir():
-            return path
-    raise FileNotFoundError(
-        f"no config directory found: set {CONFIG_ENV_VAR}, install vsm_control, or run from the repository"
-    )
-
-
-def config_path(name: str) -> Path:
-    """Path of config file ``name`` (e.g. 'rig.yaml') in :func:`config_dir`; FileNotFoundError if absent."""
-    path = config_dir() / name
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {name!r} not found in {path.parent}")
-    return path
-
-
-def load_yaml(path: str | os.PathLike) -> dict:
-    """Read a YAML mapping; errors name the file."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: invalid YAML: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ParameterError(f"{path}: top level must be a mapping")
-    return data
-
-
-# --------------------------------------------------------------------------------------------
-# validation helpers (every error names the field)
-# --------------------------------------------------------------------------------------------
-def _get(data: Mapping, key: str, where: str) -> Any:
-    if not isinstance(data, Mapping):
-        raise ParameterError(f"{where}: must be a mapping")
-    if key not in data:
-        raise ParameterError(f"{where}.{key}: missing")
-    return data[key]
-
-
-def _float(value: Any, name: str, *, positive: bool = False, nonneg: bool = False,
-           allow_inf: bool = False) -> float:
-    if isinstance(value, bool):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: must be a number, got {value!r}") from None
-    if math.isnan(out) or (math.isinf(out) and not allow_inf):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    if positive and not out > 0.0:
-        raise ParameterError(f"{name}: must be > 0, got {value!r}")
-    if nonneg and out < 0.0:
-        raise ParameterError(f"{name}: must be >= 0, got {value!r}")
-    return out
-
-
-def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: must be numeric with shape {shape}, got {value!r}") from None
-    if arr.shape != shape:
-        raise ParameterError(f"{name}: must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    arr.setflags(write=False)
-    return arr
-
-
-def _range(value: Any, name: str) -> tuple[float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ParameterError(f"{name}: must be [min, max], got {value!r}")
-    lo = _float(value[0], f"{name}[0]")
-    hi = _float(value[1], f"{name}[1]")
-    if not lo < hi:
-        raise ParameterError(f"{name}: min must be < max, got {value!r}")
-    return lo, hi
+#: A rig parameter is missing or invalid; the message starts with the field's dotted name.
+ParameterError = ConfigError
 
 
 def _frozen_array(arr: Any) -> np.ndarray:
