@@ -143,7 +143,7 @@ def demo_load_scale(params, profile, phases, margin: float) -> float:
     control-unit legs, times `margin`), lowered until every phase's objective has a solution at
     every stance point within the limits the controller plans with (its limit_margin), so the
     controller never has to hold a command while the load keeps growing."""
-    ros_params = load_yaml(config_path("ros/controller.yaml"))["vsm_controller"]["ros__parameters"]
+    ros_params = load_yaml(config_path("ros/controller.yaml"))["/**"]["ros__parameters"]
     limit_margin = float(ros_params.get("limit_margin", 1.0))
     limits = replace(params.limits, max_leg_force=limit_margin * params.limits.max_leg_force,
                      max_chamber_pressure=limit_margin * params.limits.max_chamber_pressure)
