@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from common import percentile
 from vsm_control import topics
-from vsm_control.demo.system import ManagedProcess, executable, ros_params_file, wait_until
+from vsm_bringup.system import ManagedProcess, executable, ros_params_file, wait_until
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, StiffnessSetpoint
 
 LATENCY_SAMPLES = 400

@@ -7,7 +7,7 @@ from mcap_ros2.reader import read_ros2_messages
 from rclpy.node import Node
 
 from support.ros_process import wait_for
-from vsm_control.demo.recorder import McapRecorder, message_definition
+from vsm_bringup.demo.recorder import McapRecorder, message_definition
 from vsm_interfaces.msg import DriveState, RigState
 
 

@@ -140,14 +140,22 @@ def test_bad_setpoints_move_nothing_and_are_reported(healthy, bad, status):
     rig.wait_pose((0.03, 0.0), POSE_TOL, STEP_TIMEOUT)
     before_pose = rig.wait_stationary()
     before_command = np.array(rig.commands[-1].actuator_lengths)
+    rig.controller_states.clear()
     rig.send_setpoint(**bad)
-    rig.wait(lambda: rig.controller_state.status == status, 10.0, f"ControllerState status {status}")
-    assert "rejected" in rig.controller_state.status_text
+    rig.wait(lambda: any(m.status == status for m in rig.controller_states), 10.0, f"ControllerState status {status}")
+    rejection = next(m for m in rig.controller_states if m.status == status)
+    assert "rejected" in rejection.status_text and rejection.setpoints_rejected >= 1
+    # The rejection is reported with the setpoint in force, never the rejected one.
+    np.testing.assert_allclose([rejection.setpoint.pitch, rejection.setpoint.roll], [0.03, 0.0], atol=1e-12)
     rig.wait_rig_states(50)
     np.testing.assert_allclose(rig.commands[-1].actuator_lengths, before_command, atol=1e-9)
     np.testing.assert_allclose(rig.settled_pose(), before_pose, atol=POSE_TOL)
     np.testing.assert_allclose([rig.controller_state.setpoint.pitch, rig.controller_state.setpoint.roll],
                                [0.03, 0.0], atol=1e-12)
+    # Afterwards the state is the present one (OK, tracking the setpoint in force); the reason stays
+    # in last_rejection.
+    rig.wait(lambda: rig.controller_state.status == ControllerState.STATUS_OK, 5.0, "status OK after the rejection")
+    assert rig.controller_state.last_rejection and rig.controller_state.last_rejection in rejection.status_text
 
 
 def _positions(rig) -> np.ndarray:

@@ -4,7 +4,7 @@
                   dynamic rig model behind simulated CANopen devices, hosting a python-can-remote
                   websocket bridge on loopback; its ROS side only injects faults.
   driver process  `vsm_control driver` with interface=remote on that bridge (the same code path as
-                  socketcan on the rig: only the interface differs), at a 4 ms cycle (vsm_control.demo.system.BRIDGE_CYCLE_PERIOD).
+                  socketcan on the rig: only the interface differs), at a 4 ms cycle (vsm_bringup.system.BRIDGE_CYCLE_PERIOD).
   controller      `vsm_control controller`.
 The test process is a fourth ROS participant: it publishes setpoints and load commands, watches
 RigState / ControllerState / ActuatorCommand and calls the lifecycle, recover and fault services.
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from vsm_control import topics
-from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, free_port,
+from vsm_bringup.system import (LifecycleClient, NodeSpinner, controller_process, free_port,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import InjectFault
@@ -40,9 +41,11 @@ class RigSystem(Node):
         self.controller_state: ControllerState | None = None
         self.commands: list[ActuatorCommand] = []
         self.rig_states_seen = 0
+        #: every ControllerState received (bounded): a rejection is reported by one message only
+        self.controller_states: deque[ControllerState] = deque(maxlen=2000)
         self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.MONITOR_QOS)
-        self.create_subscription(ControllerState, topics.CONTROLLER_STATE,
-                                 lambda m: setattr(self, "controller_state", m), topics.MONITOR_QOS)
+        self.create_subscription(ControllerState, topics.CONTROLLER_STATE, self._on_controller_state,
+                                 topics.MONITOR_QOS)
         self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, self.commands.append, topics.MONITOR_QOS)
         self.setpoint_pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
         self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
@@ -56,6 +59,10 @@ class RigSystem(Node):
 
     def _driver_process(self):
         return remote_rig_driver_process(self.log_dir, self.port)
+
+    def _on_controller_state(self, msg: ControllerState) -> None:
+        self.controller_state = msg
+        self.controller_states.append(msg)
 
     def _on_rig_state(self, msg: RigState) -> None:
         self.rig_state = msg

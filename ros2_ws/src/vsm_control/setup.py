@@ -13,10 +13,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
-        (f"share/{PACKAGE}/config/ros", glob("config/ros/*.yaml")),
         (f"share/{PACKAGE}/config/eds", glob("config/eds/*.eds")),
-        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
-        (f"share/{PACKAGE}/urdf", glob("urdf/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -30,7 +27,6 @@ setup(
             "controller = vsm_control.controller.node:main",
             "driver = vsm_control.driver.node:main",
             "vsm-model = vsm_control.model.cli:main",
-            "gait_demo = vsm_control.demo.gait_demo:main",
         ],
     },
 )

@@ -9,10 +9,16 @@ uint8 STATUS_SOLVER_FAILED = 5
 uint8 STATUS_NO_RIG_STATE = 6        # hold-pose mode without fresh RigState
 uint8 STATUS_RIG_FAULT = 7           # the driver reports a fault; commands are not sent
 
+# Published every control step (status = the state now) and once at once for each rejected
+# setpoint (status = why it was rejected). `setpoint` is always the setpoint in force: a rejected
+# one never replaces it; its reason stays in last_rejection.
+
 std_msgs/Header header
-StiffnessSetpoint setpoint           # the setpoint in force (the last valid one when status != OK)
+StiffnessSetpoint setpoint           # the setpoint in force (the last valid one; empty before the first)
 uint8 status                         # STATUS_*
 string status_text                   # human-readable reason
+string last_rejection                # reason of the most recent rejected setpoint ('' = none so far)
+uint32 setpoints_rejected            # rejected setpoints since the controller started
 float64[2] external_torque           # load the solution balances [f_pitch, f_roll] [Nm] (feed-forward or estimated)
 float64[3] actuator_lengths          # q_a [m]
 float64[3] spring_deflections        # q_f [m]

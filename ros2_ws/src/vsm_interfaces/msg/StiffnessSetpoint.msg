@@ -12,7 +12,10 @@ uint8 OBJECTIVE_WEIGHTED_FIT = 3   # weighted least-squares fit of both targets
 uint8 OBJECTIVE_MIN_ENERGY = 4     # minimum stored spring energy
 uint8 OBJECTIVE_MIN_FORCE = 5      # minimum actuator (leg) force
 
-std_msgs/Header header             # stamp = when the setpoint was issued (used for staleness checks)
+# stamp = when the setpoint was issued. The controller rejects a setpoint whose stamp is zero,
+# older than its setpoint_max_age parameter (0.5 s) or more than that in the future (clock skew),
+# as the driver treats ActuatorCommand and LoadCommand. From the CLI: `ros2 topic pub ... "{header: auto, ...}"`.
+std_msgs/Header header
 float64 pitch                      # beta [rad], about y of {b}
 float64 roll                       # gamma [rad], about x of {b}
 float64 pitch_stiffness            # target k_pitch [Nm/rad]; NaN = no preference

@@ -6,9 +6,9 @@ Topics (relative names, so a namespace or remapping moves them):
   pub  vsm/actuator_command    vsm_interfaces/ActuatorCommand     (to the driver)
   pub  vsm/controller_state    vsm_interfaces/ControllerState
   srv  vsm/solve_inverse       vsm_interfaces/SolveInverse        (solves, commands nothing)
-Parameters `pitch`, `roll`, `pitch_stiffness`, `roll_stiffness`, `mode`, `objective` set a setpoint
-at run time (`ros2 param set /vsm_controller pitch 0.1`); an invalid value is refused with the reason.
-All the mechanics are in vsm_control.controller.logic and vsm_control.model.
+Setpoints come only on the topic (stamped: vsm_control.stamps' rule). Parameters configure how the
+controller works (objective, rates, margins; `ros2 param describe` gives units and ranges), never
+where the ankle goes. All the mechanics are in vsm_control.controller.logic and vsm_control.model.
 """
 from __future__ import annotations
 
@@ -21,17 +21,22 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vsm_control import topics
 from vsm_control.controller.logic import (
-    CONFIG_OBJECTIVES, MODE_COMPLIANT, MODE_HOLD_POSE, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
+    CONFIG_OBJECTIVES, MODE_COMPLIANT, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
 )
 from vsm_control.model.params import load_params
+from vsm_control.stamps import StampRejected, stamp_age
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import SolveInverse
 
-MODES = {"compliant": MODE_COMPLIANT, "hold_pose": MODE_HOLD_POSE}
+# SolveInverse may be called by many clients at once: keep every request (KEEP_ALL, reliable) so a
+# flood is answered in turn instead of being dropped by a full history queue and left hanging.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+STATUS_INVALID_SETPOINT = ControllerState.STATUS_INVALID_SETPOINT
 
 
 def _float_param(description: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
@@ -41,7 +46,7 @@ def _float_param(description: str, lo: float, hi: float, read_only: bool = False
 
 class ControllerNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("vsm_controller", **kwargs)
+        super().__init__(topics.CONTROLLER_NODE, **kwargs)
         self.declare_parameter("rig_config", "", ParameterDescriptor(
             description="rig parameter YAML (empty: the installed config/rig.yaml)", read_only=True))
         self.declare_parameter("objective", "auto", ParameterDescriptor(
@@ -61,12 +66,9 @@ class ControllerNode(Node):
         self.declare_parameter("stiffness_weights", [0.0, 0.0], ParameterDescriptor(
             description="weighted_fit weights [w_pitch, w_roll] [(rad/Nm)^2]; [0, 0]: 1/target^2 (relative errors)",
             read_only=True))
-        # Run-time setpoint parameters (NaN stiffness = no preference).
-        self.declare_parameter("pitch", math.nan, ParameterDescriptor(description="setpoint pitch [rad] (NaN: none)"))
-        self.declare_parameter("roll", math.nan, ParameterDescriptor(description="setpoint roll [rad] (NaN: none)"))
-        self.declare_parameter("pitch_stiffness", math.nan, ParameterDescriptor(description="target k_pitch [Nm/rad]"))
-        self.declare_parameter("roll_stiffness", math.nan, ParameterDescriptor(description="target k_roll [Nm/rad]"))
-        self.declare_parameter("mode", "compliant", ParameterDescriptor(description="compliant | hold_pose"))
+        self.declare_parameter("setpoint_max_age", 0.5, _float_param(
+            "a StiffnessSetpoint stamped longer ago than this, or this far in the future, is rejected [s]",
+            0.01, 10.0))
 
         config_path = self.get_parameter("rig_config").value or None
         self.params = load_params(config_path)
@@ -80,15 +82,15 @@ class ControllerNode(Node):
             load_filter_gain=self.get_parameter("load_filter_gain").value,
             limit_margin=self.get_parameter("limit_margin").value,
             stiffness_weights=weights if any(weights) else None))
-        self._rejected: tuple[int, str, Setpoint] | None = None
+        self._rejections = 0
+        self._last_rejection = ""
 
         self.command_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.STATE_QOS)
         self.create_subscription(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, self._on_setpoint, topics.COMMAND_QOS)
         self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.STATE_QOS)
-        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve)
+        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve, qos_profile=SERVICE_QOS)
         self.add_on_set_parameters_callback(self._on_parameters)
-        self._apply_parameter_setpoint({})
         period = 1.0 / self.get_parameter("command_rate").value
         self.create_timer(period, self._on_timer)
         self.get_logger().info(
@@ -97,27 +99,33 @@ class ControllerNode(Node):
 
     # -- inputs --------------------------------------------------------------------------------
     def _on_setpoint(self, msg: StiffnessSetpoint) -> None:
+        try:
+            stamp_age(msg.header.stamp.sec, msg.header.stamp.nanosec, self.get_clock().now().nanoseconds,
+                      self.get_parameter("setpoint_max_age").value)
+        except StampRejected as exc:
+            self._reject(STATUS_INVALID_SETPOINT, str(exc))
+            return
         objective = OBJECTIVES.get(int(msg.objective), "") if msg.objective else ""
         if msg.objective and not objective:
-            self._reject(2, f"unknown objective code {msg.objective}", None)
+            self._reject(STATUS_INVALID_SETPOINT, f"unknown objective code {msg.objective} "
+                                                  f"(StiffnessSetpoint.OBJECTIVE_*: 0-{max(OBJECTIVES)})")
             return
         sp = Setpoint(msg.pitch, msg.roll, msg.pitch_stiffness, msg.roll_stiffness,
                       (float(msg.feedforward_torque[0]), float(msg.feedforward_torque[1])), int(msg.mode), objective)
-        self._submit(sp)
-
-    def _submit(self, sp: Setpoint) -> tuple[int, str]:
         status, reason = self.logic.set_setpoint(sp)
         if status != STATUS_OK:
-            self._reject(status, reason, sp)
+            self._reject(status, reason)
         else:
-            self._rejected = None
             self._on_timer()  # act on a new setpoint at once, not at the next tick
-        return status, reason
 
-    def _reject(self, status: int, reason: str, sp: Setpoint | None) -> None:
-        self.get_logger().warning(f"setpoint rejected ({status}): {reason}; the last valid setpoint stays in force")
-        self._rejected = (status, reason, sp)
-        self._publish_state(status, f"setpoint rejected: {reason}", sp, None, np.full(2, math.nan), 0.0)
+    def _reject(self, status: int, reason: str) -> None:
+        """Report a rejected setpoint once, at once: its status and reason, with the setpoint in
+        force (nothing changes for the rejected one). The next control step reports the state again."""
+        self._rejections += 1
+        self._last_rejection = _rejection_text(status, reason)
+        self.get_logger().warning(f"setpoint rejected: {self._last_rejection}; the last valid setpoint stays in force")
+        self._publish_state(status, f"setpoint rejected: {self._last_rejection}", self.logic.setpoint, None,
+                            np.full(2, math.nan), 0.0)
 
     def _on_rig_state(self, msg: RigState) -> None:
         self.logic.update_rig(RigMeasurement(
@@ -132,42 +140,29 @@ class ControllerNode(Node):
         if "objective" in values and values["objective"] not in CONFIG_OBJECTIVES:
             return SetParametersResult(successful=False,
                                        reason=f"objective must be one of {list(CONFIG_OBJECTIVES)}")
-        if "mode" in values and values["mode"] not in MODES:
-            return SetParametersResult(successful=False, reason=f"mode must be one of {sorted(MODES)}")
         for name in ("max_pose_rate", "max_actuator_speed", "rig_state_timeout", "load_filter_gain"):
             if name in values:
                 self.logic.with_config(**{name: float(values[name])})
         if "objective" in values:
             self.logic.with_config(objective=values["objective"])
-        setpoint_keys = {"pitch", "roll", "pitch_stiffness", "roll_stiffness", "mode"}
-        if setpoint_keys & values.keys():
-            status, reason = self._apply_parameter_setpoint(values)
-            if status != STATUS_OK:
-                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
-
-    def _apply_parameter_setpoint(self, overrides: dict) -> tuple[int, str]:
-        def value(name):
-            return overrides[name] if name in overrides else self.get_parameter(name).value
-        pitch, roll = float(value("pitch")), float(value("roll"))
-        if math.isnan(pitch) and math.isnan(roll):
-            return STATUS_OK, "no parameter setpoint"
-        current = self.logic.setpoint
-        sp = Setpoint(pitch if math.isfinite(pitch) else (current.pitch if current else 0.0),
-                      roll if math.isfinite(roll) else (current.roll if current else 0.0),
-                      float(value("pitch_stiffness")), float(value("roll_stiffness")),
-                      current.feedforward_torque if current else (0.0, 0.0), MODES[value("mode")], "")
-        return self._submit(sp)
 
     def _on_solve(self, request: SolveInverse.Request, response: SolveInverse.Response):
         objective = OBJECTIVES.get(int(request.objective), "")
+        if request.objective and not objective:
+            response.success = False
+            response.solution = self._state_message(
+                STATUS_INVALID_SETPOINT, f"unknown objective code {request.objective} "
+                f"(StiffnessSetpoint.OBJECTIVE_*: 0-{max(OBJECTIVES)})", None, None, np.full(2, math.nan), 0.0)
+            return response
         sp = Setpoint(request.pitch, request.roll, request.pitch_stiffness, request.roll_stiffness,
                       (float(request.external_torque[0]), float(request.external_torque[1])),
                       MODE_COMPLIANT, objective)
         t0 = time.perf_counter()
         status, reason, solution = self.logic.validate(sp)
         response.success = status == STATUS_OK
-        response.solution = self._state_message(status, reason, sp, solution,
+        response.solution = self._state_message(status, reason if status == STATUS_OK else _rejection_text(status, reason),
+                                                sp, solution,
                                                 np.asarray(sp.feedforward_torque), time.perf_counter() - t0)
         return response
 
@@ -181,16 +176,15 @@ class ControllerNode(Node):
             cmd.actuator_lengths = [float(v) for v in result.command]
             cmd.velocity_limit = float(self.logic.config.max_actuator_speed)
             self.command_pub.publish(cmd)
-        status, text = result.status, result.status_text
-        if self._rejected is not None and status == STATUS_OK:
-            status, text = self._rejected[0], f"setpoint rejected: {self._rejected[1]} (last valid setpoint in force)"
-        self._publish_state(status, text, result.setpoint, result.solution, result.external_torque, result.solve_time)
+        self._publish_state(result.status, result.status_text, result.setpoint, result.solution, result.external_torque, result.solve_time)
 
     def _state_message(self, status, text, sp, solution, external_torque, solve_time) -> ControllerState:
         msg = ControllerState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = int(status)
         msg.status_text = text
+        msg.last_rejection = self._last_rejection
+        msg.setpoints_rejected = self._rejections
         if sp is not None:
             msg.setpoint.pitch, msg.setpoint.roll = float(sp.pitch), float(sp.roll)
             msg.setpoint.pitch_stiffness, msg.setpoint.roll_stiffness = float(sp.pitch_stiffness), float(sp.roll_stiffness)
@@ -211,6 +205,15 @@ class ControllerNode(Node):
 
     def _publish_state(self, status, text, sp, solution, external_torque, solve_time) -> None:
         self.state_pub.publish(self._state_message(status, text, sp, solution, external_torque, solve_time))
+
+
+def _rejection_text(status: int, reason: str) -> str:
+    """The model's reason, said from the controller's side: for an unreachable target the solver
+    returns its nearest admissible configuration, but the controller commands nothing for it."""
+    if status == ControllerState.STATUS_UNREACHABLE:
+        reason = reason.replace("; nearest admissible returned", "")
+        return f"{reason}; nothing commanded for it"
+    return reason
 
 
 def _fill_solution(msg: ControllerState, solution) -> None:

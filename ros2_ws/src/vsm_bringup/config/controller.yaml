@@ -12,3 +12,4 @@
     rig_state_timeout: 0.5      # [s]
     load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step
     limit_margin: 0.9           # plan within 90 % of the 500 N / 10 bar limits; the driver enforces 100 %
+    setpoint_max_age: 0.5       # [s] setpoints stamped longer ago (or this far in the future), or unstamped, are rejected

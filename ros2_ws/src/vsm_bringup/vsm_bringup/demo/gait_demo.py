@@ -35,9 +35,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from vsm_control import topics
-from vsm_control.demo import report
-from vsm_control.demo.recorder import McapRecorder
-from vsm_control.demo.system import (LifecycleClient, NodeSpinner, controller_process, driver_process, free_port,
+from vsm_bringup.demo import report
+from vsm_bringup.demo.recorder import McapRecorder
+from vsm_bringup.system import (LifecycleClient, NodeSpinner, controller_process, free_port, rig_with_driver_process,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_control.model import gait, stiffness
 from vsm_control.config import config_path, load_yaml
@@ -143,7 +143,7 @@ def demo_load_scale(params, profile, phases, margin: float) -> float:
     control-unit legs, times `margin`), lowered until every phase's objective has a solution at
     every stance point within the limits the controller plans with (its limit_margin), so the
     controller never has to hold a command while the load keeps growing."""
-    ros_params = load_yaml(config_path("ros/controller.yaml"))["/**"]["ros__parameters"]
+    ros_params = load_yaml(config_path("controller.yaml", package="vsm_bringup"))["/**"]["ros__parameters"]
     limit_margin = float(ros_params.get("limit_margin", 1.0))
     limits = replace(params.limits, max_leg_force=limit_margin * params.limits.max_leg_force,
                      max_chamber_pressure=limit_margin * params.limits.max_chamber_pressure)
@@ -176,7 +176,7 @@ def run(args) -> int:
         port = free_port()
         processes = [rig_process(logs, port), remote_rig_driver_process(logs, port), controller_process(logs)]
     else:
-        processes = [driver_process(logs), controller_process(logs)]
+        processes = [rig_with_driver_process(logs), controller_process(logs)]
     rclpy.init()
     node = DemoNode()
     recorder = None
@@ -273,7 +273,8 @@ def main(argv=None) -> int:
     parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
     parser.add_argument("--rig", choices=("process", "in-driver"), default="process",
                         help="simulated rig as its own process behind a loopback CAN bridge (default, 4 ms "
-                             "cycle) or inside the driver's process on the virtual bus (2 ms cycle)")
+                             "cycle) or beside the driver in one process on the virtual bus (2 ms cycle, "
+                             "vsm_bringup rig_with_driver)")
     args, _ros_args = parser.parse_known_args(argv if argv is not None else sys.argv[1:])
     # Ctrl-C and SIGTERM unwind through the finally clause, which stops every child process.
     signal.signal(signal.SIGTERM, _interrupt)

@@ -1,4 +1,4 @@
-"""Start and stop the rig's ROS processes (driver + simulated rig, controller) as `ros2 run` would,
+"""Start and stop the rig's ROS processes (simulated rig, driver, controller) as `ros2 run` would,
 and drive the driver's lifecycle. Shared by the gait demo, the integration tests and the benchmarks.
 
 Executables are resolved from the ament index exactly like `ros2 run`:
@@ -22,9 +22,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.executors import SingleThreadedExecutor
 
 from vsm_control.config import config_path
-
-DRIVER_NODE = "vsm_driver"
-CONTROLLER_NODE = "vsm_controller"
+from vsm_control.topics import DRIVER_NODE
 
 
 # The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
@@ -40,8 +38,8 @@ def executable(package: str, name: str) -> str:
 
 
 def ros_params_file(name: str) -> str:
-    """A per-node ROS parameter YAML from config/ros/."""
-    return str(config_path(f"ros/{name}"))
+    """A node's ROS parameter YAML from vsm_bringup's config/ (share/vsm_bringup/config)."""
+    return str(config_path(name, package="vsm_bringup"))
 
 
 @dataclass
@@ -117,6 +115,14 @@ def remote_rig_driver_process(log_dir: Path, port: int) -> ManagedProcess:
     return driver_process(log_dir, "driver_sim.yaml", [
         "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
         "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
+
+
+def rig_with_driver_process(log_dir: Path, extra: list[str] = ()) -> ManagedProcess:
+    """The simulated rig (dynamic model, sensor noise) and the driver in one process on the
+    in-process virtual bus at config/can_bus.yaml's cycle (vsm_bringup.rig_with_driver)."""
+    return ManagedProcess("driver", [executable("vsm_bringup", "rig_with_driver"), "--model", "dynamic",
+                                     "--sensor-noise", "--ros-args", "--params-file", ros_params_file("driver_sim.yaml"),
+                                     "-p", "simulate:=false", *extra], log_dir / "driver.log")
 
 
 def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = ()) -> ManagedProcess:

@@ -1,6 +1,6 @@
 # ROS parameters of the driver on a simulated rig: inside the driver's process (simulate: true, the
 # in-process virtual CAN bus), or with overrides on the rig process's bridge
-# (vsm_control.demo.system.remote_rig_driver_process: simulate false, interface remote, 4 ms cycle).
+# (vsm_bringup.system.remote_rig_driver_process: simulate false, interface remote, 4 ms cycle).
 # Bus layout, scaling and limits: config/can_bus.yaml, config/driver.yaml, config/rig.yaml.
 # Keyed /** so the file applies to the node under any name or namespace (-r __ns:=/rig1).
 /**:
