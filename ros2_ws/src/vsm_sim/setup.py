@@ -12,6 +12,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -25,6 +26,7 @@ setup(
         "console_scripts": [
             "rig = vsm_sim.rig:main",
             "validate = vsm_sim.validation:main",
+            "truth = vsm_sim.truth:main",
         ],
     },
 )

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vsm_sim.physics import DynamicRig, load_sim_params
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import load_sim_params
 
 DT = 0.002
 

@@ -9,7 +9,8 @@ import pytest
 from vsm_control.model import kinematics, params as model_params, quasistatic, spring
 from vsm_control.model.stiffness import stiffness_matrix
 
-from vsm_sim.physics import DynamicRig, load_sim_params
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import load_sim_params
 from vsm_sim.validation import validation_params
 
 DT = 0.002

@@ -9,7 +9,8 @@ import pytest
 
 from vsm_control.model import kinematics, quasistatic
 
-from vsm_sim.physics import DynamicRig, load_sim_params
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import load_sim_params
 
 DT = 0.002
 

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from vsm_sim.physics import DynamicRig, load_sim_config
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import load_sim_config
 from vsm_sim.sensors import SENSOR_CHANNELS, RigSensors, SensorSpec
 
 N = 20000

@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from vsm_sim.physics import DynamicRig, SimulationDiverged, load_sim_params
+from vsm_sim.physics import DynamicRig, SimulationDiverged
+from vsm_sim.sim_config import load_sim_params
 
 DT = 0.002  # rig cycle [s]
 

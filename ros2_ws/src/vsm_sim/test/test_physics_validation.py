@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vsm_sim import validation
-from vsm_sim.physics import load_sim_params
+from vsm_sim.sim_config import load_sim_params
 
 DURATION = 4.0     # [s]
 SETTLE = 0.5       # steady state = second half of the sweep

@@ -1,11 +1,11 @@
 """Without a truth file the simulated rig is bit-identical to the rig before truth files existed.
 
 `ideal_scenario()` drives the dynamic rig (adiabatic and thermal chambers), the quasi-static rig,
-the sensor models and the simulated devices' count conversion through a fixed script, using only
-API that existed before (commit ee6d760). `data/ideal_rig_golden.npz` is its output recorded with
-that commit's code; the test replays the script on today's code and demands equality to the bit
-(np.array_equal, no tolerance). Re-record (only when an intended change of the ideal rig's
-arithmetic is made, and say so in the commit):
+the sensor models and the simulated devices' count conversion through a fixed script.
+`data/ideal_rig_golden.npz` is its output recorded with the code of commit ee6d760 (before truth
+files; the sim.yaml loaders were then imported from vsm_sim.physics); the test replays the script on
+today's code and demands equality to the bit (np.array_equal, no tolerance). Re-record (only for an
+intended change of the ideal rig's arithmetic, and say so in the commit):
 
     python ros2_ws/src/vsm_sim/test/test_truth_ideal_identity.py --write ros2_ws/src/vsm_sim/test/data/ideal_rig_golden.npz
 """
@@ -21,7 +21,8 @@ import numpy as np
 
 from vsm_control.canbus.config import load_bus_config
 from vsm_sim.devices import SimRig
-from vsm_sim.physics import DynamicRig, load_sim_params
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import load_sim_params
 from vsm_sim.quasistatic_rig import QuasiStaticRig
 from vsm_sim.sensors import RigSensors
 

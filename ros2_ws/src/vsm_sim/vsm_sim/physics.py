@@ -2,7 +2,8 @@
 simulated CAN devices.
 
 What is modelled (parameters: config/rig.yaml via vsm_control.model for geometry and the spring
-law, config/sim.yaml for everything below):
+law, or a truth file's own true values and imperfections (vsm_sim.truth); sim.yaml
+(vsm_sim.sim_config) for everything below):
 
 * End-effector: the gimbal of ring (pitch beta about y) and plate (roll gamma about x), two rigid
   bodies with principal inertias, nested as the rotation convention says (intrinsic
@@ -17,7 +18,16 @@ law, config/sim.yaml for everything below):
 * VSM legs (thesis eq. 3.4): leg length L_i(x) = q_a,i + q_f,i; the spring deflection q_f = L - q_a
   is not a state of its own (the piston rides on the end-effector). Spring force F_i (eq. 3.16,
   positive = leg pushes) acts on the end-effector as Q = J^T F with J = dL/dx (eq. 3.12), and
-  pushes the spindle nut back with -F.
+  pushes the spindle nut back with -F. One spring law per leg (vsm_sim.truth.leg_springs:
+  params.springs where the parameters have per-leg springs, else params.spring in all three).
+  Dead volume (V0 > A d0) lets the piston reach its end stops at q_f = +-d0: a contact stiffness
+  (sim.yaml springs.end_stop_stiffness) adds to the gas force beyond them.
+* Seal friction (truth imperfections.seal_friction F_i): a smooth Coulomb force between piston and
+  cylinder, -F_i tanh(v / v_eps) on the piston's relative velocity v = dq_f/dt = J_i x' - q_a',
+  v_eps = sim.yaml springs.seal_friction_velocity. It is part of the leg force F_i above: gas force,
+  end stop and seal friction all act between piston and cylinder, so the end-effector, the spindle
+  nut and the leg's load cell (in series with the whole cylinder, at its rod end) carry their sum;
+  the spring law alone gives the force only "under negligence of friction" (thesis 5.1).
 * Chamber model: `adiabatic` (thesis eq. 3.15/3.16: pressure is a function of the piston position,
   no state) or `thermal` (one temperature state per chamber, heat exchange with the wall).
 * Spindle drives (3 VSM + 2 load unit), CSP position servo: P position loop, velocity limit,
@@ -47,15 +57,17 @@ geometry and the spring law come from the model's scalar hot paths
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from vsm_control.config import config_path, load_yaml
 from vsm_control.model import params as model_params, quasistatic, spring as model_spring
 from vsm_control.model.kinematics import leg_geometry_scalar
+
+# vsm_sim.sim_config owns the sim.yaml loaders; ServoParams, load_sim_config and sim_config_path are
+# re-exported here for the old import path (vsm_control's test/driver_harness.py) while callers move.
+from .sim_config import ServoParams, SimParams, load_sim_config, load_sim_params, sim_config_path  # noqa: F401
+from .truth import Imperfections, leg_springs
 
 N_LEGS = 3
 N_LU = 2
@@ -76,141 +88,6 @@ _N_BASE = 16
 
 class SimulationDiverged(RuntimeError):
     """The integrator left the valid state space; the rig state is that of before the step."""
-
-
-# --------------------------------------------------------------------------------------------
-# parameters of config/sim.yaml
-# --------------------------------------------------------------------------------------------
-def sim_config_path() -> Path:
-    """Path of config/sim.yaml (resolved by vsm_control.config)."""
-    return Path(config_path("sim.yaml"))
-
-
-def load_sim_config(path=None) -> dict:
-    """The raw mapping of config/sim.yaml (or `path`)."""
-    return load_yaml(Path(path) if path is not None else sim_config_path())
-
-
-def _pos_float(section: str, cfg: Mapping, key: str, allow_zero: bool = False) -> float:
-    try:
-        v = float(cfg[key])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"sim config [{section}].{key}: missing or not a number") from exc
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        raise ValueError(f"sim config [{section}].{key} must be {'>= 0' if allow_zero else '> 0'}, got {v}")
-    return v
-
-
-def _vec(section: str, cfg: Mapping, key: str, n: int) -> tuple[float, ...]:
-    try:
-        v = tuple(float(a) for a in cfg[key])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"sim config [{section}].{key}: missing or not a list of numbers") from exc
-    if len(v) != n or not all(math.isfinite(a) and a >= 0.0 for a in v):
-        raise ValueError(f"sim config [{section}].{key} must be {n} finite numbers >= 0, got {v}")
-    return v
-
-
-@dataclass(frozen=True)
-class ServoParams:
-    """Closed-loop spindle drive (CSP). Units: Hz, m/s, N, kg."""
-
-    position_bandwidth_hz: float
-    velocity_loop_ratio: float
-    velocity_limit: float
-    force_limit: float
-    moving_mass: float
-    viscous_friction: float
-
-    @classmethod
-    def from_mapping(cls, section: str, cfg: Mapping) -> "ServoParams":
-        return cls(
-            position_bandwidth_hz=_pos_float(section, cfg, "position_bandwidth_hz"),
-            velocity_loop_ratio=_pos_float(section, cfg, "velocity_loop_ratio"),
-            velocity_limit=_pos_float(section, cfg, "velocity_limit"),
-            force_limit=_pos_float(section, cfg, "force_limit"),
-            moving_mass=_pos_float(section, cfg, "moving_mass"),
-            viscous_friction=_pos_float(section, cfg, "viscous_friction", allow_zero=True),
-        )
-
-    def loop_gains(self) -> tuple[float, float]:
-        """(w_p, w_v) [1/s] of q'' = w_v (w_p e - q') whose -3 dB frequency is the bandwidth.
-
-        |H(j a w_p)|^2 = 1/2 with r = w_v/w_p gives a^4 + (r^2 - 2r) a^2 - r^2 = 0."""
-        r = self.velocity_loop_ratio
-        b = r * r - 2.0 * r
-        a = math.sqrt((-b + math.sqrt(b * b + 4.0 * r * r)) / 2.0)
-        w_p = 2.0 * math.pi * self.position_bandwidth_hz / a
-        return w_p, r * w_p
-
-
-@dataclass(frozen=True)
-class SimParams:
-    """Typed content of config/sim.yaml (see the comments there)."""
-
-    ring_inertia: tuple[float, float, float]      # [kg m^2] principal, body frame
-    plate_inertia: tuple[float, float, float]     # [kg m^2]
-    joint_damping: tuple[float, float]            # [Nms/rad] (pitch, roll)
-    vsm_drive: ServoParams
-    chamber_model: str                            # 'adiabatic' | 'thermal'
-    thermal_time_constant: float                  # [s]
-    piston_moving_mass: float                     # [kg]
-    end_stop_stiffness: float                     # [N/m]
-    load_unit_drive: ServoParams
-    load_unit_force_bandwidth_hz: float           # [Hz]
-    load_unit_leg_stiffness: float                # [N/m]
-    load_unit_leg_damping_ratio: float            # [-]
-    load_unit_leg_moving_mass: float              # [kg]
-    load_unit_speed_limiter_gain: float           # [N s/m]
-    cycle_time: float                             # [s]
-    substeps: int                                 # [-]
-    raw: Mapping                                  # the whole mapping (sensors section etc.)
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> "SimParams":
-        try:
-            ee, dr, sp, lu, it = (cfg[k] for k in ("end_effector", "vsm_drives", "springs", "load_unit", "integrator"))
-        except KeyError as exc:
-            raise ValueError(f"sim config lacks section {exc}") from exc
-        chamber = str(sp.get("chamber_model", ""))
-        if chamber not in ("adiabatic", "thermal"):
-            raise ValueError(f"sim config [springs].chamber_model must be 'adiabatic' or 'thermal', got {chamber!r}")
-        if str(it.get("method", "")) != "rk4":
-            raise ValueError(f"sim config [integrator].method must be 'rk4', got {it.get('method')!r}")
-        substeps = it.get("substeps")
-        if not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"sim config [integrator].substeps must be an integer >= 1, got {substeps!r}")
-        return cls(
-            ring_inertia=_vec("end_effector", ee, "ring_inertia", 3),
-            plate_inertia=_vec("end_effector", ee, "plate_inertia", 3),
-            joint_damping=_vec("end_effector", ee, "joint_damping", 2),
-            vsm_drive=ServoParams.from_mapping("vsm_drives", dr),
-            chamber_model=chamber,
-            thermal_time_constant=_pos_float("springs", sp, "thermal_time_constant"),
-            piston_moving_mass=_pos_float("springs", sp, "piston_moving_mass", allow_zero=True),
-            end_stop_stiffness=_pos_float("springs", sp, "end_stop_stiffness"),
-            load_unit_drive=ServoParams.from_mapping("load_unit", lu),
-            load_unit_force_bandwidth_hz=_pos_float("load_unit", lu, "force_bandwidth_hz"),
-            load_unit_leg_stiffness=_pos_float("load_unit", lu, "leg_stiffness"),
-            load_unit_leg_damping_ratio=_pos_float("load_unit", lu, "leg_damping_ratio", allow_zero=True),
-            load_unit_leg_moving_mass=_pos_float("load_unit", lu, "leg_moving_mass", allow_zero=True),
-            load_unit_speed_limiter_gain=_pos_float("load_unit", lu, "speed_limiter_gain"),
-            cycle_time=_pos_float("integrator", it, "cycle_time"),
-            substeps=substeps,
-            raw=cfg,
-        )
-
-
-def load_sim_params(path=None, overrides: Mapping | None = None) -> SimParams:
-    """SimParams from config/sim.yaml, with optional nested `overrides` {section: {key: value}}."""
-    cfg = load_sim_config(path)
-    if overrides:
-        cfg = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in cfg.items()}
-        for section, values in overrides.items():
-            if section not in cfg or not isinstance(values, Mapping):
-                raise ValueError(f"override of unknown section {section!r}")
-            cfg[section].update(values)
-    return SimParams.from_mapping(cfg)
 
 
 # --------------------------------------------------------------------------------------------
@@ -246,18 +123,26 @@ class DynamicRig:
             springs at their zero-force deflection.
         external_torque: initial external torque on the end-effector [Nm] (part of the initial
             equilibrium; see set_external_torque for the sign).
+        imperfections: vsm_sim.truth.Imperfections of a truth file; the rig model uses its
+            seal_friction (default: none, the ideal rig).
     """
 
     def __init__(self, params=None, sim: SimParams | None = None,
                  initial_actuator_positions: Sequence[float] | None = None,
-                 external_torque: Sequence[float] | None = None):
+                 external_torque: Sequence[float] | None = None,
+                 imperfections: Imperfections | None = None):
         self.params = params if params is not None else model_params.load_params()
         self.sim = sim if sim is not None else load_sim_params()
+        self.imperfections = imperfections if imperfections is not None else Imperfections()
         p = self.params
         self._intrinsic = self._is_intrinsic(p.convention)
         lu = p.load_unit
-        self._law = p.spring.law          # the model's scalar eq. 3.16 (SpringLaw)
-        self._area = float(p.spring.area)
+        self._springs = leg_springs(p)
+        self._laws = [s.law for s in self._springs]   # the model's scalar eq. 3.16 (SpringLaw), per leg
+        self._areas = [float(s.area) for s in self._springs]
+        self._d0s = [float(s.d0) for s in self._springs]
+        self._seal = [float(f) for f in self.imperfections.seal_friction]       # [N] per leg
+        self._inv_v_seal = 1.0 / self.sim.seal_friction_velocity                 # [s/m]
         self._thermal = self.sim.chamber_model == "thermal"
         if lu is None:
             raise ValueError("DynamicRig needs the load-unit parameters (rig.yaml section load_unit)")
@@ -266,7 +151,6 @@ class DynamicRig:
                             np.asarray(p.limits.actuator_max, dtype=float))
         self._lu_limits = (np.asarray(lu.limits.actuator_min, dtype=float),
                            np.asarray(lu.limits.actuator_max, dtype=float))
-        self._d0 = float(p.spring.d0)
         self._k_stop = self.sim.end_stop_stiffness
 
         self._init_inertia()
@@ -284,9 +168,9 @@ class DynamicRig:
             self._tau_ext = list(self._checked_vector(external_torque, 2, "external_torque"))
         if initial_actuator_positions is None:
             pose0 = (0.0, 0.0)
-            q_f0 = float(model_spring.spring_deflection(p.spring, 0.0))
+            q_f0 = [float(model_spring.spring_deflection(spring, 0.0)) for spring in self._springs]
             lengths = self._geometry(0.0, 0.0)[0]
-            q_a0 = [length - q_f0 for length in lengths]
+            q_a0 = [length - q for length, q in zip(lengths, q_f0)]
             if any(self._tau_ext):
                 pose0 = self._solve_pose(q_a0)
         else:
@@ -298,8 +182,7 @@ class DynamicRig:
         y[_IQA:_IQA + 3] = q_a0
         y[_IP:_IP + 2] = lu_len
         if self._thermal:
-            law = self._law
-            for i in range(N_LEGS):
+            for i, law in enumerate(self._laws):
                 q_f = lengths[i] - q_a0[i]
                 # chambers start in the adiabatic state of the initial deflection
                 y[_ITH + 2 * i] = (law.d_a / (law.d_a + q_f)) ** (law.kappa - 1.0)
@@ -495,9 +378,8 @@ class DynamicRig:
         qb = self._tau_ext[0] - self.sim.joint_damping[0] * bd
         qg = self._tau_ext[1] - self.sim.joint_damping[1] * gd
         enabled = self._enabled
-        law = self._law
-        area = self._area
-        d0 = self._d0
+        laws = self._laws
+        seal = self._seal
         k_stop = self._k_stop
         # --- VSM legs: spring + spindle drive
         drv = self.sim.vsm_drive
@@ -509,6 +391,7 @@ class DynamicRig:
             qa = y[_IQA + i]
             va = y[_IVA + i]
             jb, jg = jac[i]
+            law = laws[i]
             q_f = lengths[i] - qa
             if not -law.d_a < q_f < law.d_b:
                 raise SimulationDiverged(f"spring {i}: deflection {q_f:.6g} m left the chamber range")
@@ -518,7 +401,7 @@ class DynamicRig:
                 lb_ = law.d_b - q_f
                 tha = y[_ITH + 2 * i]
                 thb = y[_ITH + 2 * i + 1]
-                force = area * (law.p0_a * law.d_a / la * tha - law.p0_b * law.d_b / lb_ * thb)
+                force = self._areas[i] * (law.p0_a * law.d_a / la * tha - law.p0_b * law.d_b / lb_ * thb)
                 qfd = jb * bd + jg * gd - va
                 km1 = law.kappa - 1.0
                 inv_tau = self._inv_tau_th
@@ -526,10 +409,14 @@ class DynamicRig:
                 dy[_ITH + 2 * i + 1] = km1 * thb * qfd / lb_ + (1.0 - thb) * inv_tau
             else:
                 force = law.force(q_f)
+            d0 = self._d0s[i]
             if q_f > d0:            # piston on its end stop (reachable only with dead volume)
                 force -= k_stop * (q_f - d0)
             elif q_f < -d0:
                 force -= k_stop * (q_f + d0)
+            if seal[i]:
+                # seal friction opposes the piston's relative velocity dq_f/dt (smooth Coulomb)
+                force -= seal[i] * math.tanh((jb * bd + jg * gd - va) * self._inv_v_seal)
             leg_forces[i] = force
             qb += jb * force
             qg += jg * force
@@ -616,7 +503,7 @@ class DynamicRig:
             raise SimulationDiverged("state became non-finite")
         lengths = self._geometry(y[0], y[1])[0]
         for i in range(N_LEGS):
-            va, vb = _chamber_volumes(self._law, self._area, lengths[i] - y[_IQA + i])
+            va, vb = _chamber_volumes(self._laws[i], self._areas[i], lengths[i] - y[_IQA + i])
             if va <= 0.0 or vb <= 0.0:
                 q_f = lengths[i] - y[_IQA + i]
                 raise SimulationDiverged(f"spring {i}: a chamber volume reached zero (q_f = {q_f:.6g} m)")
@@ -701,8 +588,8 @@ class DynamicRig:
     def chamber_pressures(self) -> np.ndarray:
         """(3, 2) absolute pressures [Pa] of chambers (a, b) of each spring."""
         out = np.zeros((N_LEGS, 2))
-        law = self._law
         for i, q_f in enumerate(self.spring_deflections):
+            law = self._laws[i]
             q_f = float(q_f)
             if self._thermal:
                 out[i] = (law.p0_a * law.d_a / (law.d_a + q_f) * self._y[_ITH + 2 * i],
@@ -750,10 +637,10 @@ class DynamicRig:
         m = self.mass_matrix(self.pose)
         v = self.pose_rates
         e = 0.5 * float(v @ m @ v)
-        for q in self.spring_deflections:
+        for i, q in enumerate(self.spring_deflections):
             q = float(q)
-            e += self._law.energy(q)
-            over = abs(q) - self._d0
+            e += self._laws[i].energy(q)
+            over = abs(q) - self._d0s[i]
             if over > 0.0:
                 e += 0.5 * self._k_stop * over * over
         k = self.sim.load_unit_leg_stiffness

@@ -16,6 +16,10 @@ No inertia, no servo dynamics: after every step the end-effector is in static eq
 
 Spring deflections are kept inside the chamber range (end stops) so that an over-travel shows up
 as a large force instead of an exception. SI units; pose [beta, gamma] [rad]; legs 0..2.
+One spring law per leg (vsm_sim.truth.leg_springs); the force-mode solve is the model's
+(quasistatic.solve_forward), which reads the same parameters.
+A truth's seal friction is refused: the smooth friction law needs the piston velocity, which a
+model without dynamics does not have (use the dynamic rig, vsm_sim.physics).
 """
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ import numpy as np
 
 from vsm_control.model import kinematics, quasistatic
 from vsm_control.model.params import VSMParams, load_params
+
+from .truth import Imperfections, leg_springs
 
 N_DRIVES = 5
 END_STOP_FRACTION = 0.999          # of the chamber length: deflection where the piston touches the stop
@@ -36,23 +42,28 @@ class QuasiStaticRig:
     """RigModel (vsm_sim.rig_interface) in quasi-static equilibrium after every step."""
 
     def __init__(self, params: VSMParams | None = None, vsm_velocity_limit: float | None = None,
-                 load_velocity_limit: float | None = None, initial_actuator_positions=None):
+                 load_velocity_limit: float | None = None, initial_actuator_positions=None,
+                 imperfections: Imperfections | None = None):
         self.params = load_params() if params is None else params
         if self.params.load_unit is None:
             raise ValueError("QuasiStaticRig needs the load unit (rig.yaml load_unit)")
+        if imperfections is not None and any(imperfections.seal_friction):
+            raise ValueError("QuasiStaticRig has no velocities for the seal-friction law: "
+                             "use the dynamic rig (vsm_sim.physics.DynamicRig, `vsm_sim rig --model dynamic`)")
         if vsm_velocity_limit is None or load_velocity_limit is None:
-            from vsm_sim.physics import load_sim_config
+            from vsm_sim.sim_config import load_sim_config
 
             sim = load_sim_config()
             vsm_velocity_limit = vsm_velocity_limit or float(sim["vsm_drives"]["velocity_limit"])
             load_velocity_limit = load_velocity_limit or float(sim["load_unit"]["velocity_limit"])
         self.vsm_velocity_limit = float(vsm_velocity_limit)
         self.load_velocity_limit = float(load_velocity_limit)
-        self._law = self.params.spring.law
+        self._laws = [spring.law for spring in leg_springs(self.params)]
+        self._stops = [(-END_STOP_FRACTION * law.d_a, END_STOP_FRACTION * law.d_b) for law in self._laws]
         self._lu = self.params.load_unit
         self._time = 0.0
         if initial_actuator_positions is None:
-            q_f0 = self._law.deflection(0.0)
+            q_f0 = np.array([law.deflection(0.0) for law in self._laws])
             initial_actuator_positions = self.params.zero_pose_lengths - q_f0
         self._q_a = np.array(initial_actuator_positions, dtype=float)
         self._v_a = np.zeros(3)
@@ -130,9 +141,12 @@ class QuasiStaticRig:
     def _spring_forces(self, pose) -> np.ndarray:
         lengths, _, _ = kinematics.leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]),
                                                        second_order=False)
-        law = self._law
-        lo, hi = -END_STOP_FRACTION * law.d_a, END_STOP_FRACTION * law.d_b
-        return np.array([law.force(min(max(length - q, lo), hi)) for length, q in zip(lengths, self._q_a)])
+        return np.array(self._clamped_forces(lengths))
+
+    def _clamped_forces(self, lengths) -> list[float]:
+        """Spring force of each leg at deflection L - q_a, held inside the chamber range (end stops)."""
+        return [law.force(min(max(length - q, lo), hi))
+                for law, (lo, hi), length, q in zip(self._laws, self._stops, lengths, self._q_a)]
 
     def _equilibrate_rigid(self) -> None:
         """Load-unit legs rigid at their lengths: pose from their forward kinematics, leg forces
@@ -146,9 +160,7 @@ class QuasiStaticRig:
                 pass        # unreachable lengths: keep the last pose
         beta, gamma = float(self._pose[0]), float(self._pose[1])
         lengths, jac, _ = kinematics.leg_geometry_scalar(self.params, beta, gamma, second_order=False)
-        law = self._law
-        lo, hi = -END_STOP_FRACTION * law.d_a, END_STOP_FRACTION * law.d_b
-        forces = [law.force(min(max(length - q, lo), hi)) for length, q in zip(lengths, self._q_a)]
+        forces = self._clamped_forces(lengths)
         cb = sum(f * j[0] for f, j in zip(forces, jac)) + float(self._tau_ext[0])
         cg = sum(f * j[1] for f, j in zip(forces, jac)) + float(self._tau_ext[1])
         _, (ja, jb), _ = kinematics.leg_geometry_scalar(self._lu, beta, gamma, second_order=False)

@@ -10,10 +10,13 @@ model on a python-can interface, so that a test can kill it like a pulled cable.
     ros2 run vsm_sim rig --interface remote --channel ws://127.0.0.1:54701/   # joins an external bridge
         # (python -m can_remote -i virtual -c vsm_rig -H 127.0.0.1 -p 54701)
 
+    ros2 run vsm_sim rig --model dynamic --truth truth.yaml               # a rig that is not the model
+
 Prints one line `vsm_sim rig ready ...` on stdout once the devices have booted, then runs until
 SIGINT/SIGTERM (clean power-off: heartbeats stop, bus closed). The model is the quasi-static rig
 (default) or the dynamic one (`--model dynamic`, vsm_sim.physics); `--sensor-noise` adds the sensor
-models of config/sim.yaml.
+models of sim.yaml. `--truth PATH` builds the rig from a truth file (vsm_sim.truth: rig.yaml format
+plus imperfections) instead of config/rig.yaml; without it the rig is the ideal one.
 """
 from __future__ import annotations
 
@@ -26,21 +29,24 @@ import threading
 import can
 
 from vsm_control.canbus.config import load_bus_config
-from vsm_control.model.params import load_params
+from vsm_control.config import ConfigError
 
 from .devices import SimRig
+from .truth import Truth, ideal_truth, load_truth
 
 SERVED_CHANNEL = "vsm_rig_remote"
 
 
-def build_model(name: str, params=None):
-    params = load_params() if params is None else params
+def build_model(name: str, params=None, truth: Truth | None = None):
+    """The rig model `name` ('quasistatic' | 'dynamic') of `truth` (default: the ideal rig of
+    config/rig.yaml, or of `params`)."""
+    truth = truth if truth is not None else ideal_truth(params)
     if name == "dynamic":
         from .physics import DynamicRig
-        return DynamicRig(params=params)
+        return DynamicRig(params=truth.params, imperfections=truth.imperfections)
     if name == "quasistatic":
         from .quasistatic_rig import QuasiStaticRig
-        return QuasiStaticRig(params)
+        return QuasiStaticRig(truth.params, imperfections=truth.imperfections)
     raise ValueError(f"unknown rig model {name!r} (quasistatic | dynamic)")
 
 
@@ -61,7 +67,10 @@ def parse_args(argv):
     ap.add_argument("--bitrate", type=int, default=None)
     ap.add_argument("--bus-config", default=None, help="bus YAML (default: config/can_bus.yaml)")
     ap.add_argument("--model", default="quasistatic", choices=("quasistatic", "dynamic"))
-    ap.add_argument("--sensor-noise", action="store_true", help="sensor models of config/sim.yaml")
+    ap.add_argument("--sensor-noise", action="store_true", help="sensor models of sim.yaml")
+    ap.add_argument("--truth", default=None, metavar="PATH",
+                    help="the simulated rig's true parameters and imperfections (rig.yaml format + "
+                         "imperfections; default: the ideal rig of config/rig.yaml)")
     ap.add_argument("--serve", default=None, metavar="HOST:PORT",
                     help="host a python-can-remote bridge (e.g. 127.0.0.1:54701) and join it in-process")
     ap.add_argument("--ros", action="store_true",
@@ -71,6 +80,12 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        truth = load_truth(args.truth) if args.truth else ideal_truth()
+        model = build_model(args.model, truth=truth)
+    except (ConfigError, FileNotFoundError, ValueError) as exc:
+        print(f"vsm_sim rig: {exc}", file=sys.stderr)
+        return 2
     cfg = load_bus_config(args.bus_config)
     server = None
     if args.serve:
@@ -87,9 +102,8 @@ def main(argv=None) -> int:
     if args.sensor_noise:
         from .sensors import RigSensors
         sensors = RigSensors.from_file()
-    model = build_model(args.model)
     rig = SimRig(cfg, model, bus=can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate),
-                 sensors=sensors)
+                 sensors=sensors, imperfections=truth.imperfections)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -102,7 +116,8 @@ def main(argv=None) -> int:
     # scans, which otherwise stop every thread (the devices answering SYNC) for tens of ms.
     gc.freeze()
     nodes = ",".join(str(d.node_id) for d in rig.devices)
-    print(f"vsm_sim rig ready on {where} (nodes {nodes}, model {args.model})", flush=True)
+    print(f"vsm_sim rig ready on {where} (nodes {nodes}, model {args.model}, "
+          f"truth {truth.source or 'ideal'})", flush=True)
     try:
         stop.wait()
     finally:

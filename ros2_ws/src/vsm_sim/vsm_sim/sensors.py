@@ -4,8 +4,15 @@ for a true physical value.
 Each channel group models   reading = saturate(quantize(true + offset + noise))
 with white Gaussian noise of standard deviation `noise_std`, a constant `offset`, round-to-nearest
 quantization to multiples of `quantum` (0 = continuous) and saturation to the measuring `range`.
-Parameters come from the `sensors:` section of config/sim.yaml. One seeded numpy Generator feeds
+Parameters come from the `sensors:` section of sim.yaml. One seeded numpy Generator feeds
 all channels, so a run is reproducible from the seed.
+
+A truth file's transducer errors (vsm_sim.truth.Imperfections: load-cell gain and offset, angle
+offset) come before this model: `transduced(rig, imperfections)` is what perfect electronics would
+read of the rig's true state, and the noise model reads that,
+    reading = saturate(quantize(gain * true + truth offset + sim.yaml offset + noise)),
+so the truth's offsets add to sim.yaml's (which stay the generic sensor model, zero by default).
+Without sim.yaml's sensor model (no --sensor-noise) the devices report `transduced(...)` itself.
 
 Sensor groups (units SI, frames as in vsm_sim.rig_interface):
   leg_force                 3 VSM leg load cells [N], sign of eq. 3.17 (positive = leg pushes)
@@ -143,7 +150,7 @@ class RigSensors:
     @classmethod
     def from_file(cls, path=None, seed: int | None = None) -> "RigSensors":
         """Sensors from config/sim.yaml (or `path`)."""
-        from vsm_sim.physics import load_sim_config
+        from vsm_sim.sim_config import load_sim_config
 
         return cls(load_sim_config(path)["sensors"], seed=seed)
 
@@ -177,3 +184,17 @@ class RigSensors:
             actuator_positions=self.actuator_positions(rig.actuator_positions),
             load_unit_positions=self.load_unit_positions(rig.load_unit_positions),
         )
+
+
+def transduced(rig, imperfections) -> SensorReadings:
+    """The rig's true state through the truth's transducers (vsm_sim.truth.Imperfections), no noise:
+    leg forces g_i F_i + o_i (VSM legs: channels 0..2, load-unit legs: 3..4), pose + angle offset;
+    positions unchanged (encoder offsets are the drives' own, vsm_sim.devices.drive)."""
+    gain = imperfections.force_gain
+    offset = imperfections.force_offset
+    legs = [gain[i] * float(f) + offset[i] for i, f in enumerate(rig.leg_forces)]
+    lu = [gain[3 + j] * float(f) + offset[3 + j] for j, f in enumerate(rig.load_unit_forces)]
+    pose = [float(x) + o for x, o in zip(rig.pose, imperfections.angle_offset)]
+    return SensorReadings(leg_forces=np.array(legs), load_unit_forces=np.array(lu), pose=np.array(pose),
+                          actuator_positions=np.asarray(rig.actuator_positions, dtype=float),
+                          load_unit_positions=np.asarray(rig.load_unit_positions, dtype=float))

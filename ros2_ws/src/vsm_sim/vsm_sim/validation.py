@@ -50,7 +50,8 @@ from vsm_control.model import params as model_params
 from vsm_control.model import quasistatic
 from vsm_control.model.stiffness import stiffness_matrix
 
-from vsm_sim.physics import DynamicRig, SimParams, load_sim_params
+from vsm_sim.physics import DynamicRig
+from vsm_sim.sim_config import SimParams, load_sim_params
 
 LOAD_CASES: dict[str, tuple[int, ...]] = {
     "front": (2,),

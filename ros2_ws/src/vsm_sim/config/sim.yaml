@@ -1,5 +1,7 @@
-# Simulator parameters of the VSM test rig (thesis section 5) for vsm_sim.physics / vsm_sim.sensors.
-# Geometry and the spring law are NOT here: they live in config/rig.yaml and vsm_control.model.
+# Simulator parameters of the VSM test rig (thesis section 5) for vsm_sim (read by vsm_sim.sim_config;
+# found as config_path("sim.yaml", package="vsm_sim"): $VSM_CONFIG_DIR, share/vsm_sim/config, this folder).
+# Geometry and the spring law are NOT here: they live in config/rig.yaml and vsm_control.model (the
+# simulated rig's own true values, with its imperfections, in a truth file: vsm_sim.truth).
 # This file holds the physics the simulator adds on top: inertia, damping, servo dynamics,
 # chamber model, integrator, sensors. SI units throughout (m, kg, s, N, Nm, rad, Pa, Hz).
 # Values marked TO_BE_MEASURED are plausible design estimates, not measurements.
@@ -40,6 +42,11 @@ springs:
   # End stops at q_f = +-d0 (rig.yaml spring.d0). Without dead volume the adiabatic force diverges
   # before them; with dead volume they are reached and act as this contact stiffness.
   end_stop_stiffness: 2.0e6               # [N/m] TO_BE_MEASURED
+  # Seal friction of a truth file (imperfections.seal_friction F_i) acts as the smooth Coulomb force
+  # -F_i tanh(v / v_eps) on the piston's relative velocity v = dq_f/dt. v_eps is the smoothing: the
+  # friction's slope F/v_eps is a viscous damper for RK4 (with F = 20 N: 4000 N s/m on the 15 kg nut
+  # and ~0.0036 m^2 lever^2 on the ~0.015 kg m^2 end-effector: |lambda h| < ~1.5 at h = 1 ms).
+  seal_friction_velocity: 0.005           # [m/s] v_eps; at 20 mm/s tanh = 0.9993 of F
 
 load_unit:
   # The control unit's two rigid legs under the end-effector (thesis 5), each a spindle drive.

@@ -1,0 +1,295 @@
+"""Simulated CiA 402 drive (spindle of a VSM leg or of a load-unit leg): state machine (controlword ->
+statusword), cyclic synchronous position (CSP) and torque (CST, leg force on these linear drives),
+software position limits, fault with EMCY. Its actual values come from the rig model through
+vsm_sim.devices.sim_rig.SimRig.
+
+Position frame (incremental encoder). The drive counts position in a frame of its own:
+    position actual [counts] = round((q + position_offset + encoder_offset) / position_scale)
+with q the true actuator coordinate [m] (the rig model's), and
+  * position_offset [m]: the position counter minus the true coordinate. At power-up it is the
+    truth file's imperfections.encoder_offset (vsm_sim.truth): a drive with an incremental encoder
+    starts counting wherever the spindle stands. Targets are in the same frame: the model follows
+    q_target = target [counts] * position_scale - position_offset, so a drive commanded its own
+    reported position holds still. It survives NMT resets (the counter is the drive's hardware
+    state, not application state) and changes only by homing (set_homed). 0 on the ideal rig.
+  * encoder_offset [m]: fault injection (vsm_sim.faults.encoder_offset), the reported value alone
+    is off (today's fault semantics); cleared by an application reset.
+
+Homing (to come with the commissioning work: CiA 402-2 homing mode 6 in 0x6060, the method in
+0x6098, the home offset 0x607C, one home switch per spindle). The drive runs its method until the
+spindle's home switch triggers at the true coordinate q_switch, then references the counter so that
+the position actual value reads the home offset there (CiA 402-2: after homing, home position =
+home offset):
+    set_homed(q_switch)  ->  position_offset = home_offset_counts * position_scale - q_switch
+home_offset_counts caches 0x607C (0 until the driver writes it; 0x607C and 0x6098 are not yet in
+config/eds/vsm_cia402_drive.eds, so the SDO write handling comes with them: _on_sdo_write sets
+home_offset_counts like the software limits). With 0x607C = round(q_switch / position_scale) the
+counter equals the true coordinate to the count quantum, and `homed` becomes True.
+"""
+from __future__ import annotations
+
+from vsm_control.canbus import cia402
+from vsm_control.canbus.config import DeviceConfig
+from vsm_control.canbus.devices import emcy_frame
+from vsm_control.canbus.scaling import INT16_RANGE
+
+from .device import SimDevice
+from .network import SimNetwork
+
+EMCY_GENERIC_ERROR_BIT = 0x01
+MODES_WITH_FOLLOWING = (cia402.MODE_CSP, cia402.MODE_CST)
+
+
+def _cw_command(cw: int) -> str:
+    """Device command of a controlword (CiA 402 table 28), fault reset handled separately."""
+    if cw & 0x0002 == 0:
+        return "disable_voltage"
+    if cw & 0x0006 == 0x0002:
+        return "quick_stop"
+    if cw & 0x0007 == 0x0006:
+        return "shutdown"
+    if cw & 0x000F == 0x0007:
+        return "switch_on"
+    if cw & 0x000F == 0x000F:
+        return "enable_operation"
+    return "none"
+
+
+_TRANSITIONS = {
+    (cia402.SWITCH_ON_DISABLED, "shutdown"): cia402.READY_TO_SWITCH_ON,                 # 2
+    (cia402.READY_TO_SWITCH_ON, "switch_on"): cia402.SWITCHED_ON,                      # 3
+    (cia402.READY_TO_SWITCH_ON, "enable_operation"): cia402.SWITCHED_ON,               # 3 (then 4)
+    (cia402.READY_TO_SWITCH_ON, "disable_voltage"): cia402.SWITCH_ON_DISABLED,         # 7
+    (cia402.READY_TO_SWITCH_ON, "quick_stop"): cia402.SWITCH_ON_DISABLED,              # 7
+    (cia402.SWITCHED_ON, "enable_operation"): cia402.OPERATION_ENABLED,                # 4
+    (cia402.SWITCHED_ON, "shutdown"): cia402.READY_TO_SWITCH_ON,                       # 6
+    (cia402.SWITCHED_ON, "disable_voltage"): cia402.SWITCH_ON_DISABLED,                # 10
+    (cia402.SWITCHED_ON, "quick_stop"): cia402.SWITCH_ON_DISABLED,                     # 10
+    (cia402.OPERATION_ENABLED, "switch_on"): cia402.SWITCHED_ON,                       # 5
+    (cia402.OPERATION_ENABLED, "shutdown"): cia402.READY_TO_SWITCH_ON,                 # 8
+    (cia402.OPERATION_ENABLED, "disable_voltage"): cia402.SWITCH_ON_DISABLED,          # 9
+    (cia402.OPERATION_ENABLED, "quick_stop"): cia402.QUICK_STOP_ACTIVE,                # 11
+    (cia402.QUICK_STOP_ACTIVE, "disable_voltage"): cia402.SWITCH_ON_DISABLED,          # 12
+    (cia402.QUICK_STOP_ACTIVE, "enable_operation"): cia402.OPERATION_ENABLED,          # 16
+}
+_VOLTAGE_STATES = (cia402.READY_TO_SWITCH_ON, cia402.SWITCHED_ON, cia402.OPERATION_ENABLED,
+                   cia402.QUICK_STOP_ACTIVE, cia402.FAULT_REACTION_ACTIVE)
+
+
+class SimDrive(SimDevice):
+    """A CiA 402 drive; its actual values come from the rig model through SimRig."""
+
+    def __init__(self, network: SimNetwork, cfg: DeviceConfig, position_offset: float = 0.0):
+        super().__init__(network, cfg)
+        self.position_scale = float(cfg.position_scale)   # [m/count]
+        #: [m] position counter minus true coordinate (see the module docstring); power-up value
+        self.position_offset = float(position_offset)
+        #: True when the counter is referenced to the true frame: ideal drives from power-up, drives
+        #: with a power-up offset once homed (set_homed)
+        self.homed = self.position_offset == 0.0
+        self.home_offset_counts = 0    # 0x607C home offset [counts], applied by set_homed
+        self.reset_application()
+
+    def reset_application(self) -> None:
+        self.state = cia402.SWITCH_ON_DISABLED     # NOT READY TO SWITCH ON passes at power-on
+        self.controlword = 0
+        self._applied_controlword = 0
+        self.pending: dict[tuple[int, int], int] = {}
+        self.mode = int(self.od_raw(cia402.MODES_OF_OPERATION))
+        self.mode_display = self.mode
+        self._mode_announced = self.mode
+        self.target_counts = 0
+        self.torque_target_counts = 0
+        self.position_counts = 0
+        self.torque_actual_counts = 0
+        self.velocity_counts = 0
+        self.error_code = 0
+        self.error_register = 0
+        self.fault_latched = False       # the fault condition is present (cleared by the injector)
+        self.internal_limit = False
+        self.hold_counts: int | None = None
+        self.encoder_offset = 0.0        # [m] fault injection: a slipped / miscounted encoder
+        # Parameters the cycle uses, cached from the object dictionary (refreshed on SDO writes).
+        self.rated_force_mn = self.od_raw(cia402.MOTOR_RATED_TORQUE)
+        self.position_limit_counts = [self.od_raw(cia402.SOFTWARE_POSITION_LIMIT, 1),
+                                      self.od_raw(cia402.SOFTWARE_POSITION_LIMIT, 2)]
+
+    # -- the rig side --
+    @property
+    def power_stage_following(self) -> bool:
+        """True when the drive follows its target (OPERATION ENABLED in CSP/CST)."""
+        return self.state == cia402.OPERATION_ENABLED and self.mode in MODES_WITH_FOLLOWING
+
+    def update_actual(self, position_m: float, force_n: float | None, velocity_m_s: float) -> None:
+        self.position_counts = int(round((position_m + self.position_offset + self.encoder_offset)
+                                         / self.position_scale))
+        self.velocity_counts = int(round(velocity_m_s / self.position_scale))
+        if force_n is not None and self.cfg.force_scale is not None:
+            self.torque_actual_counts = min(max(round(force_n / self.force_scale_now()), INT16_RANGE[0]),
+                                            INT16_RANGE[1])
+        if not self.power_stage_following:
+            self.hold_counts = None
+
+    def force_scale_now(self) -> float:
+        """[N per mille]: rated force from 0x6076 (mN) as the driver configured it."""
+        return self.rated_force_mn * 1e-3 / 1000.0
+
+    def position_target_m(self) -> float:
+        """True coordinate [m] the drive holds or follows (software limits applied in counts)."""
+        if self.power_stage_following and self.mode == cia402.MODE_CSP:
+            lo, hi = self.position_limit_counts
+            target = min(max(self.target_counts, lo), hi)
+            self.internal_limit = target != self.target_counts
+            return target * self.position_scale - self.position_offset
+        if self.hold_counts is None:
+            self.hold_counts = self.position_counts
+        return self.hold_counts * self.position_scale - self.position_offset
+
+    def set_homed(self, switch_position_m: float) -> None:
+        """Homing done with the home switch at true coordinate `switch_position_m` [m]: the counter
+        now reads the home offset (home_offset_counts, 0x607C) there (module docstring). The counts
+        already reported and a held position move with the frame, so the spindle does not; a CSP
+        target in the old frame is the master's to re-read (as on a real drive after homing)."""
+        new_offset = self.home_offset_counts * self.position_scale - float(switch_position_m)
+        shift = int(round((new_offset - self.position_offset) / self.position_scale))
+        self.position_offset = new_offset
+        self.position_counts += shift
+        if self.hold_counts is not None:
+            self.hold_counts += shift
+        self.homed = True
+
+    def force_target_n(self) -> float:
+        return self.torque_target_counts * self.force_scale_now()
+
+    # -- faults --
+    def inject_fault(self, emcy_code: int, error_register: int = EMCY_GENERIC_ERROR_BIT) -> None:
+        """Drive fault (e.g. 0x2310 overcurrent): FAULT REACTION ACTIVE, EMCY, then FAULT."""
+        self.fault_latched = True
+        self.error_code = emcy_code
+        self.error_register = error_register
+        self.state = cia402.FAULT_REACTION_ACTIVE
+        self.send(0x80 + self.node_id, emcy_frame(emcy_code, error_register))
+
+    def clear_fault_condition(self) -> None:
+        """The cause is gone; a fault reset (controlword bit 7 edge) can now clear the FAULT."""
+        self.fault_latched = False
+
+    # -- PDO / SDO --
+    def on_rpdo(self, values: dict[tuple[int, int], int], synchronous: bool) -> None:
+        if synchronous:
+            self.pending.update(values)        # applied at the next SYNC
+        else:
+            self._apply(values)
+
+    def _apply(self, values: dict[tuple[int, int], int]) -> None:
+        for (index, _sub), value in values.items():
+            if index == cia402.TARGET_POSITION:
+                self.target_counts = value
+            elif index == cia402.TARGET_TORQUE:
+                self.torque_target_counts = value
+            elif index == cia402.MODES_OF_OPERATION:
+                self._set_mode(value)
+        if (cia402.CONTROLWORD, 0) in values:
+            self.apply_controlword(values[(cia402.CONTROLWORD, 0)])
+
+    def _set_mode(self, mode: int) -> None:
+        if mode in (cia402.MODE_CSP, cia402.MODE_CST) and mode != self.mode:
+            self.mode = mode
+            self.hold_counts = None
+        self.mode_display = self.mode
+
+    def apply_sync(self) -> None:
+        """SYNC: apply the RPDO values received since the previous SYNC; finish automatic transitions."""
+        if self.state == cia402.FAULT_REACTION_ACTIVE:
+            self.state = cia402.FAULT                  # transition 14 (reaction done: power off)
+        pending, self.pending = self.pending, {}
+        if pending:
+            self._apply(pending)
+        elif self.state != cia402.FAULT:
+            self.apply_controlword(self.controlword)   # a held controlword keeps acting (3+4)
+
+    def apply_controlword(self, cw: int) -> None:
+        previous = self._applied_controlword
+        self.controlword = cw
+        self._applied_controlword = cw
+        if self.state == cia402.FAULT:
+            if cw & cia402.CW_FAULT_RESET_BIT and not previous & cia402.CW_FAULT_RESET_BIT \
+                    and not self.fault_latched:
+                self.state = cia402.SWITCH_ON_DISABLED                     # transition 15
+                self.error_code = 0
+                self.error_register = 0
+                self.send(0x80 + self.node_id, emcy_frame(0x0000, 0))      # EMCY error reset
+            return
+        if self.state in (cia402.FAULT_REACTION_ACTIVE, cia402.NOT_READY_TO_SWITCH_ON):
+            return
+        new = _TRANSITIONS.get((self.state, _cw_command(cw)))
+        if new is not None:
+            if new == cia402.OPERATION_ENABLED:
+                self.hold_counts = None
+            self.state = new
+
+    def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        value = od.decode_raw(data)
+        if index == cia402.CONTROLWORD:
+            self.apply_controlword(value)
+        elif index == cia402.MODES_OF_OPERATION:
+            self._set_mode(value)
+        elif index == cia402.TARGET_POSITION:
+            self.target_counts = value
+        elif index == cia402.TARGET_TORQUE:
+            self.torque_target_counts = value
+        elif index == cia402.MOTOR_RATED_TORQUE:
+            self.rated_force_mn = value
+        elif index == cia402.SOFTWARE_POSITION_LIMIT and subindex in (1, 2):
+            self.position_limit_counts[subindex - 1] = value
+
+    @property
+    def statusword(self) -> int:
+        sw = cia402.STATE_STATUSWORD[self.state] | cia402.SW_REMOTE
+        if self.state in _VOLTAGE_STATES:
+            sw |= cia402.SW_VOLTAGE_ENABLED
+        if self.power_stage_following:
+            sw |= cia402.SW_FOLLOWS_COMMAND
+        if self.internal_limit:
+            sw |= cia402.SW_INTERNAL_LIMIT
+        return sw
+
+    def dynamic_value(self, index: int, subindex: int) -> int | None:
+        if index == cia402.STATUSWORD:
+            return self.statusword
+        if index == cia402.POSITION_ACTUAL:
+            return self.position_counts
+        if index == cia402.VELOCITY_ACTUAL:
+            return self.velocity_counts
+        if index == cia402.TORQUE_ACTUAL:
+            return self.torque_actual_counts
+        if index == cia402.MODES_OF_OPERATION_DISPLAY:
+            return self.mode_display
+        if index == cia402.MODES_OF_OPERATION:
+            return self.mode
+        if index == cia402.ERROR_CODE:
+            return self.error_code
+        if index == cia402.ERROR_REGISTER:
+            return self.error_register
+        if index == cia402.CONTROLWORD:
+            return self.controlword
+        if index == cia402.TARGET_POSITION:
+            return self.target_counts
+        if index == cia402.TARGET_TORQUE:
+            return self.torque_target_counts
+        return None
+
+    def object_value(self, index: int, subindex: int) -> int:
+        value = self.dynamic_value(index, subindex)
+        return self.od_raw(index, subindex) if value is None else value
+
+    def transmit_event_tpdos(self) -> None:
+        """Event-driven TPDOs (modes of operation display) when their value changed."""
+        if not self.operational or self.silent or self.mode_display == self._mode_announced:
+            return
+        for layout, trans_type in self.tpdos:
+            if trans_type > 240 and any(o.index == cia402.MODES_OF_OPERATION_DISPLAY for o in layout.objects):
+                self.send_tpdo(layout)
+        self._mode_announced = self.mode_display
+
+

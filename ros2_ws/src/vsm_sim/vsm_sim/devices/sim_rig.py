@@ -1,0 +1,235 @@
+"""The simulated rig on the bus: the drives and the measuring module fed by a rig model.
+
+SYNC step (in the bus's receive thread), for SYNC n:
+  1. sample the rig (its state at t_n) and send every synchronous TPDO;
+  2. apply the RPDOs received since SYNC n-1 (controlword, targets) to the CiA 402 state machines;
+  3. hand targets and power-stage states to the rig model and advance it by the time since its
+     last step (capped at max_step). A SYNC that waited in the receive queue for more than a
+     period (the host starved the process) is answered without a model step: the queued SYNCs get
+     their TPDOs first, and the model catches up in one longer step.
+So feedback leaves within microseconds of the SYNC, and the model is called from one thread only.
+
+What the devices report of the model's true state, in this order: the truth's transducer errors
+(vsm_sim.sensors.transduced: load-cell gain/offset, angle-sensor offset), then the noise model of
+sim.yaml (`sensors`, when given), then fault injection (vsm_sim.faults), then the devices' counts.
+The truth's encoder offsets live in the drives (vsm_sim.devices.drive: position frame).
+
+Units on the bus are device counts; the scales come from config/can_bus.yaml (vsm_control.canbus).
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Callable
+
+import can
+import numpy as np
+from canopen.nmt import NMT_STATES
+
+from vsm_control.canbus import cia402
+from vsm_control.canbus.config import BusConfig
+
+from ..rig_interface import RigModel
+from ..sensors import transduced
+from ..truth import Imperfections
+from .device import SimDevice
+from .drive import SimDrive
+from .measuring_module import SimMeasuringModule
+from .network import SimNetwork
+
+logger = logging.getLogger(__name__)
+
+# A drive with power on faults after this many missing SYNC periods (0x1006). Generous (0.5 s at
+# 500 Hz): the simulator shares its machine, and a starved thread must not look like a lost master.
+SYNC_LOSS_CYCLES = 250
+EMCY_SYNC_LOSS = 0x8700             # CiA 301 EMCY "monitoring: sync controller"
+MAX_QUEUE_LAG = 1.0    # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
+
+
+class SimRig:
+    """Simulated drives and measuring module fed by a RigModel, answering on one python-can bus.
+
+    `bus`: an open python-can bus (e.g. can.Bus(interface="virtual", channel=...)); by default one
+    is opened from the configuration's interface/channel/bitrate. `max_step` caps the model step
+    when SYNCs stop or stall [s] (default 5 cycles). `sensors`: an object with
+    `read(model) -> readings` (leg_forces, load_unit_forces, pose, actuator_positions,
+    load_unit_positions), e.g. vsm_sim.sensors.RigSensors, adding noise/offset/quantisation on top
+    of the model's true state; without it the devices report the true state. Fault injection
+    (vsm_sim.faults) acts on top of either. `imperfections` (vsm_sim.truth.Imperfections, default
+    ideal): the truth's load-cell and angle-sensor errors (before the noise model) and the drives'
+    power-up encoder offsets; the rig model takes the truth's seal friction itself.
+    """
+
+    def __init__(self, cfg: BusConfig, model: RigModel, bus: can.BusABC | None = None,
+                 max_step: float | None = None, sensors=None, imperfections: Imperfections | None = None):
+        self.cfg = cfg
+        self.model = model
+        self.max_step = 5.0 * cfg.cycle_period if max_step is None else max_step
+        self.sensors = sensors
+        self.imperfections = Imperfections() if imperfections is None else imperfections
+        self._transducers_ideal = self.imperfections.transducers_ideal
+        self._own_bus = bus is None
+        if bus is None:
+            bus = can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate)
+        self.network = SimNetwork(bus)
+        offsets = self.imperfections.encoder_offset          # 3 VSM drives, then the 2 load-unit drives
+        self.vsm_drives = [SimDrive(self.network, d, offsets[d.leg]) for d in cfg.vsm_drives]
+        self.load_drives = [SimDrive(self.network, d, offsets[3 + d.leg]) for d in cfg.load_drives]
+        self.drives = self.vsm_drives + self.load_drives
+        self.module = SimMeasuringModule(self.network, cfg.measuring_module)
+        self.devices: list[SimDevice] = [*self.drives, self.module]
+        self.network.subscribe(cfg.sync_cob_id, self._on_sync)
+        self.network.heartbeats.tick_hooks.append(self._sync_watchdog)
+        self._lock = threading.Lock()
+        self._last_sync: float | None = None
+        self._last_step: float | None = None     # monotonic time of the last model step
+        self.model_steps_deferred = 0            # SYNCs answered without a model step (catching up)
+        self.sync_count = 0
+        self.model_step_s = 0.0           # duration of the last model step (diagnostics)
+        self.started = False
+        #: SYNC hooks of fault injection, called after the TPDOs of each SYNC.
+        self.sync_hooks: list[Callable[[], None]] = []
+        self._sent: dict[str, tuple] = {}          # last inputs handed to the model
+        self.model_errors = 0
+        self.last_model_error = ""
+        self._read_model()
+
+    # -- lifecycle --
+    def start(self) -> "SimRig":
+        """Connect to the bus and power the devices on (boot-up, heartbeats)."""
+        if not self.started:
+            self.network.connect()
+            for dev in self.devices:
+                dev.boot()
+            with self._lock:
+                self.module.sample(self._read_model())
+            self.started = True
+        return self
+
+    def stop(self) -> None:
+        """Power off: heartbeats stop, the bus connection closes (like pulling the cable)."""
+        if self.started:
+            self.started = False
+            for dev in self.devices:
+                dev.silent = True
+            self.network.disconnect()
+
+    def __enter__(self) -> "SimRig":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def drive(self, name: str) -> SimDrive:
+        for d in self.drives:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    # -- SYNC --
+    def _read_model(self) -> dict[str, float]:
+        m = self.model
+        src = m if self._transducers_ideal else transduced(m, self.imperfections)
+        src = src if self.sensors is None else self.sensors.read(src)
+        q_a = [float(v) for v in src.actuator_positions]
+        v_a = [float(v) for v in m.actuator_velocities]
+        lu_pos = [float(v) for v in src.load_unit_positions]
+        lu_force = [float(v) for v in src.load_unit_forces]
+        for d in self.vsm_drives:
+            d.update_actual(q_a[d.cfg.leg], None, v_a[d.cfg.leg])
+        for d in self.load_drives:
+            d.update_actual(lu_pos[d.cfg.leg], lu_force[d.cfg.leg], 0.0)
+        forces = [float(v) for v in src.leg_forces]
+        pose = [float(v) for v in src.pose]
+        values = {}
+        for ch in self.module.channels.values():
+            if ch.quantity == "vsm_leg_force":
+                v = forces[ch.leg]
+            elif ch.quantity == "load_leg_force":
+                v = lu_force[ch.leg]
+            elif ch.quantity == "pitch":
+                v = pose[0]
+            else:
+                v = pose[1]
+            values[ch.name] = float(v)
+        return values
+
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self.sync_count += 1
+            # 1. feedback sampled at this SYNC
+            self.module.sample(self._read_model())
+            for dev in self.devices:
+                dev.transmit_sync_tpdos()
+            for hook in list(self.sync_hooks):
+                hook()
+            # 2. RPDOs of the last cycle take effect
+            for d in self.drives:
+                d.apply_sync()
+                d.transmit_event_tpdos()
+            # 3. model advances over the coming cycle, unless this SYNC waited in the receive queue
+            #    longer than a period (the host starved this process): then answer the SYNCs first
+            #    and catch up with one longer step (at most max_step) once the queue is drained.
+            self._last_sync = now
+            queued = time.time() - timestamp      # bus timestamps are epoch seconds (virtual, socketcan)
+            behind = self.cfg.cycle_period < queued < MAX_QUEUE_LAG
+            if self._last_step is None:
+                self._last_step = now - self.cfg.cycle_period
+            if behind and now - self._last_step < self.max_step:
+                self.model_steps_deferred += 1
+                return
+            dt = min(now - self._last_step, self.max_step)
+            self._last_step = now
+            t0 = time.perf_counter()
+            try:
+                self._command_model()
+                self.model.step(dt)
+            except Exception as exc:        # a model refusing an input or diverging: keep the bus alive
+                self.model_errors += 1
+                self.last_model_error = f"{type(exc).__name__}: {exc}"
+                logger.error("rig model: %s", self.last_model_error)
+            self.model_step_s = time.perf_counter() - t0
+
+    def _sync_watchdog(self) -> None:
+        """A drive with its power stage on (OPERATION ENABLED / QUICK STOP ACTIVE) faults when the
+        SYNC stops for SYNC_LOSS_CYCLES periods of its 0x1006 (the master is gone: driver process
+        killed, cable pulled): CiA 402 fault reaction, EMCY 0x8700."""
+        last = self._last_sync
+        if last is None:
+            return
+        now = time.monotonic()
+        with self._lock:
+            for d in self.drives:
+                period = d.od_raw(cia402.COMMUNICATION_CYCLE_PERIOD) * 1e-6
+                if period > 0 and d.state in (cia402.OPERATION_ENABLED, cia402.QUICK_STOP_ACTIVE) \
+                        and now - last > SYNC_LOSS_CYCLES * period:
+                    d.inject_fault(EMCY_SYNC_LOSS)
+                    d.clear_fault_condition()          # resettable once the SYNC is back
+                    d.state = cia402.FAULT             # no SYNC to finish the reaction: power off now
+
+    def _command_model(self) -> None:
+        """Targets and power-stage states to the model; a setter is only called when its input
+        changed (the model validates every call, and at rest nothing changes)."""
+        m = self.model
+        enabled = tuple([d.power_stage_following for d in self.drives] + [False] * (2 - len(self.load_drives)))
+        if enabled != self._sent.get("enabled"):
+            m.set_drives_enabled(np.array(enabled, dtype=bool))
+            self._sent["enabled"] = enabled
+        targets = tuple(d.position_target_m() for d in self.vsm_drives)
+        if targets != self._sent.get("targets"):
+            m.set_actuator_targets(np.array(targets))
+            self._sent["targets"] = targets
+        if self.load_drives:
+            if all(d.power_stage_following and d.mode == cia402.MODE_CST for d in self.load_drives):
+                load = ("force", tuple(d.force_target_n() for d in self.load_drives))
+            else:
+                # Mixed or position: a drive not in force mode holds/follows its position.
+                load = ("position", tuple(d.position_target_m() for d in self.load_drives))
+            if load != self._sent.get("load"):
+                m.set_load_unit_targets(np.array(load[1]), load[0])
+                self._sent["load"] = load
+
+    def nmt_states(self) -> dict[str, str]:
+        return {d.name: NMT_STATES.get(d.node.nmt._state, "?") for d in self.devices}
