@@ -70,6 +70,10 @@ integrator:
   cycle_time: 0.002                       # [s] rig cycle, 500 Hz
   substeps: 2                             # RK4 steps per cycle (h = 1 ms); stability argued in physics.py
 
+fault_injection:
+  # Bounds of the rig's fault-injection service (vsm_sim rig --ros, vsm_sim.fault_requests).
+  max_error_frames: 1000                  # error frames one InjectFault request may send (the service answers after them)
+
 sensors:
   seed: 20240611                          # RNG seed of all sensor noise
   # noise_std: white Gaussian noise std; offset: constant bias; quantum: resolution (0 = none);

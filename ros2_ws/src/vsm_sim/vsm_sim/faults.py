@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
+import numbers
 import threading
 import time
 from dataclasses import dataclass, field
@@ -169,8 +171,14 @@ class FaultInjector:
         return (0 if rule is None else rule.hits) + sum(self.rule_hits(p) for p in handle.parts)
 
     # ---- sensors ------------------------------------------------------------------------------
+    def _channel(self, channel: str) -> None:
+        names = sorted(ch.name for ch in self.rig.module.channels.values())
+        if channel not in names:
+            raise ValueError(f"unknown sensor channel {channel!r} (one of {names})")
+
     def stick_sensor(self, channel: str) -> _Handle:
         """The channel's reading freezes at the next sample after the injection."""
+        self._channel(channel)
         module = self.rig.module
         frozen = {}
 
@@ -181,7 +189,11 @@ class FaultInjector:
         return self._add_undo(f"stuck {channel}", lambda: module.modifiers.pop(channel, None))
 
     def noisy_sensor(self, channel: str, std: float) -> _Handle:
-        """White Gaussian noise of `std` (SI units of the channel) on top of the reading."""
+        """White Gaussian noise of `std` (SI units of the channel, finite and >= 0) on top of the reading."""
+        self._channel(channel)
+        std = float(std)
+        if not (math.isfinite(std) and std >= 0.0):
+            raise ValueError(f"noise std must be finite and >= 0, got {std!r}")
         module = self.rig.module
         rng = np.random.default_rng(self.rng.integers(1 << 31))
         module.modifiers[channel] = lambda value: value + float(rng.normal(0.0, std))
@@ -191,6 +203,8 @@ class FaultInjector:
     def drive_fault(self, drive: str, emcy_code: int = 0x2310, persistent: bool = False) -> _Handle:
         """The drive trips (default 0x2310, continuous overcurrent): FAULT + EMCY. A transient fault
         can be reset by the master at once; a persistent one only after clear()."""
+        if isinstance(emcy_code, bool) or not isinstance(emcy_code, numbers.Integral) or not 0 <= emcy_code <= 0xFFFF:
+            raise ValueError(f"EMCY code must be an integer in 0..0xFFFF, got {emcy_code!r}")
         sim_drive = self.rig.drive(drive)
         with self.rig._lock:
             sim_drive.inject_fault(emcy_code)
@@ -214,7 +228,9 @@ class FaultInjector:
 
     # ---- bus ----------------------------------------------------------------------------------
     def error_frames(self, count: int, flags: int = CAN_ERR_PROT | CAN_ERR_BUSERROR) -> None:
-        """`count` error frames as a SocketCAN controller reports them (error class in the id)."""
+        """`count` (an integer >= 0) error frames as a SocketCAN controller reports them (error class in the id)."""
+        if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 0:
+            raise ValueError(f"error-frame count must be an integer >= 0, got {count!r}")
         for _ in range(count):
             self.rig.network.bus.send(can.Message(is_error_frame=True, arbitration_id=flags,
                                                   is_extended_id=False, data=bytes(8)))

@@ -1,7 +1,8 @@
 """The simulated rig's ROS side (`vsm_sim rig --ros`): a test backend's control panel.
 
 Node `vsm_sim_rig`, service `vsm_sim/inject_fault` (vsm_interfaces/InjectFault): faults injected
-into the frames and readings of the running SimRig through vsm_sim.faults.FaultInjector. The
+into the frames and readings of the running SimRig through vsm_sim.faults.FaultInjector, every
+request validated first (vsm_sim.fault_requests; a refusal is success=False with the reason). The
 rig's CAN side is unaffected by this node; the driver sees the faults only on the bus.
 """
 from __future__ import annotations
@@ -15,6 +16,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from vsm_interfaces.srv import InjectFault
 
+from .fault_requests import FaultRequest, FaultRequestError, channel_full_scales, max_error_frames, validate_request
 from .faults import FaultInjector
 
 DEFAULT_EMCY = 0x2310   # continuous overcurrent
@@ -25,52 +27,58 @@ class RigFaultService(Node):
         super().__init__("vsm_sim_rig")
         self.injector = injector
         self.handles = {}
+        rig = injector.rig
+        self._limits = dict(channels=channel_full_scales(rig.module), drives=[d.name for d in rig.drives],
+                            node_ids=[d.node_id for d in rig.devices], max_error_frames=max_error_frames())
         self.create_service(InjectFault, "vsm_sim/inject_fault", self._on_inject)
 
-    def _inject(self, fault: str, target: str, value: float, persistent: bool):
+    def _inject(self, req: FaultRequest):
         inj = self.injector
-        if fault in ("stick_sensor", "noisy_sensor"):
-            names = sorted(ch.name for ch in inj.rig.module.channels.values())
-            if target not in names:
-                raise ValueError(f"unknown sensor channel {target!r} (one of {names})")
-        if fault == "stick_sensor":
-            return inj.stick_sensor(target)
-        if fault == "noisy_sensor":
-            return inj.noisy_sensor(target, float(value))
-        if fault == "drive_fault":
-            return inj.drive_fault(target, int(value) or DEFAULT_EMCY, persistent=persistent)
-        if fault == "heartbeat_loss":
-            return inj.heartbeat_loss(int(target))
-        if fault == "silence_node":
-            return inj.silence_node(int(target))
-        if fault == "error_frames":
-            inj.error_frames(int(value))
+        kind = req.fault
+        if kind == "stick_sensor":
+            return inj.stick_sensor(req.target)
+        if kind == "noisy_sensor":
+            return inj.noisy_sensor(req.target, req.value)
+        if kind == "drive_fault":
+            return inj.drive_fault(req.target, req.value or DEFAULT_EMCY, persistent=req.persistent)
+        if kind == "heartbeat_loss":
+            return inj.heartbeat_loss(req.target)
+        if kind == "silence_node":
+            return inj.silence_node(req.target)
+        if kind == "error_frames":
+            inj.error_frames(req.value)
             return None
-        if fault == "bus_off":
+        if kind == "bus_off":
             return inj.bus_off()
-        if fault == "cable_pulled":
-            return inj.cable_pulled()
-        raise ValueError(f"unknown fault {fault!r}")
+        return inj.cable_pulled()
 
     def _on_inject(self, request, response):
+        """Validate every field (vsm_sim.fault_requests), then inject; a bad request or a failing
+        injection answers success=False with the reason, and never reaches the executor."""
         try:
-            if request.fault == "clear":
-                if request.target:
-                    self.injector.clear(self.handles.pop(int(request.target)))
+            req = validate_request(request.fault, request.target, request.value, request.persistent,
+                                   handles=self.handles, **self._limits)
+            if req.fault == "clear":
+                if req.target is not None:
+                    self.injector.clear(self.handles.pop(req.target))
                 else:
                     self.injector.clear()
                     self.handles.clear()
                 response.success, response.message = True, "cleared"
                 return response
-            handle = self._inject(request.fault, request.target, request.value, request.persistent)
+            handle = self._inject(req)
             if handle is not None:
                 self.handles[handle.id] = handle
                 response.handle = handle.id
             response.success = True
             response.message = f"injected {request.fault} {request.target}".strip()
             self.get_logger().warning(response.message)
-        except (KeyError, ValueError, LookupError) as exc:
-            response.success, response.message = False, f"{type(exc).__name__}: {exc}"
+        except FaultRequestError as exc:
+            response.success, response.message = False, f"refused: {exc}"
+            self.get_logger().warning(f"InjectFault {response.message}")
+        except Exception as exc:      # an injection that fails must not end the service (or the rig)
+            response.success, response.message = False, f"failed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"InjectFault {response.message}")
         return response
 
 
