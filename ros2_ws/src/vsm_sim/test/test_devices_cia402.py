@@ -27,14 +27,15 @@ WAIT = 5.0
 class Bench:
     """A simulated rig, a canopen master network and a raw frame listener on one virtual channel."""
 
-    def __init__(self):
+    def __init__(self, model=None, imperfections=None, sensors=None):
         self.channel = f"vsm-dev-test-{os.getpid()}-{next(_ids)}"
         self.cfg = load_bus_config().with_overrides(channel=self.channel)
         self.frames: queue.Queue[can.Message] = queue.Queue()
         self.listen_bus = can.Bus(interface="virtual", channel=self.channel)
         self.notifier = can.Notifier(self.listen_bus, [self.frames.put], timeout=0.05)
-        self.model = QuasiStaticRig()
-        self.rig = SimRig(self.cfg, self.model, bus=can.Bus(interface="virtual", channel=self.channel))
+        self.model = QuasiStaticRig() if model is None else model
+        self.rig = SimRig(self.cfg, self.model, bus=can.Bus(interface="virtual", channel=self.channel),
+                          sensors=sensors, imperfections=imperfections)
         self.master = canopen.Network(can.Bus(interface="virtual", channel=self.channel))
         self.master.NOTIFIER_CYCLE = 0.05
         self.master.connect()

@@ -143,6 +143,8 @@ class DynamicRig:
         self._d0s = [float(s.d0) for s in self._springs]
         self._seal = [float(f) for f in self.imperfections.seal_friction]       # [N] per leg
         self._inv_v_seal = 1.0 / self.sim.seal_friction_velocity                 # [s/m]
+        # what the derivative kernel needs of each leg, in one tuple (one lookup per leg)
+        self._leg_constants = tuple(zip(range(N_LEGS), self._laws, self._d0s, self._seal))
         self._thermal = self.sim.chamber_model == "thermal"
         if lu is None:
             raise ValueError("DynamicRig needs the load-unit parameters (rig.yaml section load_unit)")
@@ -378,8 +380,6 @@ class DynamicRig:
         qb = self._tau_ext[0] - self.sim.joint_damping[0] * bd
         qg = self._tau_ext[1] - self.sim.joint_damping[1] * gd
         enabled = self._enabled
-        laws = self._laws
-        seal = self._seal
         k_stop = self._k_stop
         # --- VSM legs: spring + spindle drive
         drv = self.sim.vsm_drive
@@ -387,11 +387,10 @@ class DynamicRig:
         vmax, fmax, mass, fric = drv.velocity_limit, drv.force_limit, drv.moving_mass, drv.viscous_friction
         leg_forces = [0.0, 0.0, 0.0]
         drive_forces = [0.0] * N_DRIVES     # force on the nut/carriage by the motor or the brake
-        for i in range(N_LEGS):
+        for i, law, d0, f_seal in self._leg_constants:
             qa = y[_IQA + i]
             va = y[_IVA + i]
             jb, jg = jac[i]
-            law = laws[i]
             q_f = lengths[i] - qa
             if not -law.d_a < q_f < law.d_b:
                 raise SimulationDiverged(f"spring {i}: deflection {q_f:.6g} m left the chamber range")
@@ -409,14 +408,13 @@ class DynamicRig:
                 dy[_ITH + 2 * i + 1] = km1 * thb * qfd / lb_ + (1.0 - thb) * inv_tau
             else:
                 force = law.force(q_f)
-            d0 = self._d0s[i]
             if q_f > d0:            # piston on its end stop (reachable only with dead volume)
                 force -= k_stop * (q_f - d0)
             elif q_f < -d0:
                 force -= k_stop * (q_f + d0)
-            if seal[i]:
+            if f_seal:
                 # seal friction opposes the piston's relative velocity dq_f/dt (smooth Coulomb)
-                force -= seal[i] * math.tanh((jb * bd + jg * gd - va) * self._inv_v_seal)
+                force -= f_seal * math.tanh((jb * bd + jg * gd - va) * self._inv_v_seal)
             leg_forces[i] = force
             qb += jb * force
             qg += jg * force
