@@ -34,6 +34,8 @@ class SimDevice:
 
     def __init__(self, network: SimNetwork, cfg: DeviceConfig):
         self.cfg = cfg
+        self.name: str = cfg.name
+        self.node_id: int = cfg.node_id
         self.network = network
         self.node = canopen.LocalNode(cfg.node_id, object_dictionary(cfg.eds, cfg.node_id))
         network.add_node(self.node)
@@ -45,14 +47,6 @@ class SimDevice:
         self.silent = False             # set by fault injection: transmits nothing (device cut off)
         self.node.add_read_callback(self._on_sdo_read)
         self.node.add_write_callback(self._on_sdo_write)
-
-    @property
-    def name(self) -> str:
-        return self.cfg.name
-
-    @property
-    def node_id(self) -> int:
-        return self.cfg.node_id
 
     @property
     def operational(self) -> bool:
@@ -164,8 +158,9 @@ class SimDevice:
             logger.debug("%s: frame 0x%X not sent: %s", self.name, cob_id, exc)
 
     def object_value(self, index: int, subindex: int) -> int:
-        """Process value of a mapped object; devices override for their dynamic objects."""
-        return self.od_raw(index, subindex)
+        """Process value of a mapped object: the device's dynamic value, else the stored one."""
+        value = self.dynamic_value(index, subindex)
+        return self.od_raw(index, subindex) if value is None else value
 
     # -- SDO hooks --
     def dynamic_value(self, index: int, subindex: int) -> int | None:

@@ -72,6 +72,14 @@ _TRANSITIONS = {
     (cia402.QUICK_STOP_ACTIVE, "disable_voltage"): cia402.SWITCH_ON_DISABLED,          # 12
     (cia402.QUICK_STOP_ACTIVE, "enable_operation"): cia402.OPERATION_ENABLED,          # 16
 }
+# objects the drive computes (index -> attribute), read over SDO and mapped into TPDOs
+_DYNAMIC_OBJECTS = {
+    cia402.STATUSWORD: "statusword", cia402.POSITION_ACTUAL: "position_counts",
+    cia402.VELOCITY_ACTUAL: "velocity_counts", cia402.TORQUE_ACTUAL: "torque_actual_counts",
+    cia402.MODES_OF_OPERATION_DISPLAY: "mode_display", cia402.MODES_OF_OPERATION: "mode",
+    cia402.ERROR_CODE: "error_code", cia402.ERROR_REGISTER: "error_register", cia402.CONTROLWORD: "controlword",
+    cia402.TARGET_POSITION: "target_counts", cia402.TARGET_TORQUE: "torque_target_counts",
+}
 _VOLTAGE_STATES = (cia402.READY_TO_SWITCH_ON, cia402.SWITCHED_ON, cia402.OPERATION_ENABLED,
                    cia402.QUICK_STOP_ACTIVE, cia402.FAULT_REACTION_ACTIVE)
 
@@ -255,33 +263,8 @@ class SimDrive(SimDevice):
         return sw
 
     def dynamic_value(self, index: int, subindex: int) -> int | None:
-        if index == cia402.STATUSWORD:
-            return self.statusword
-        if index == cia402.POSITION_ACTUAL:
-            return self.position_counts
-        if index == cia402.VELOCITY_ACTUAL:
-            return self.velocity_counts
-        if index == cia402.TORQUE_ACTUAL:
-            return self.torque_actual_counts
-        if index == cia402.MODES_OF_OPERATION_DISPLAY:
-            return self.mode_display
-        if index == cia402.MODES_OF_OPERATION:
-            return self.mode
-        if index == cia402.ERROR_CODE:
-            return self.error_code
-        if index == cia402.ERROR_REGISTER:
-            return self.error_register
-        if index == cia402.CONTROLWORD:
-            return self.controlword
-        if index == cia402.TARGET_POSITION:
-            return self.target_counts
-        if index == cia402.TARGET_TORQUE:
-            return self.torque_target_counts
-        return None
-
-    def object_value(self, index: int, subindex: int) -> int:
-        value = self.dynamic_value(index, subindex)
-        return self.od_raw(index, subindex) if value is None else value
+        attribute = _DYNAMIC_OBJECTS.get(index)
+        return None if attribute is None else getattr(self, attribute)
 
     def transmit_event_tpdos(self) -> None:
         """Event-driven TPDOs (modes of operation display) when their value changed."""

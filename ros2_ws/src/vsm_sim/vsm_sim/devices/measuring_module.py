@@ -44,10 +44,6 @@ class SimMeasuringModule(SimDevice):
             return self.status[subindex]
         return None
 
-    def object_value(self, index: int, subindex: int) -> int:
-        value = self.dynamic_value(index, subindex)
-        return self.od_raw(index, subindex) if value is None else value
-
     def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
         if index == self.AI_DECIMAL_DIGITS_PV and subindex in self.decimal_digits:
             self.decimal_digits[subindex] = od.decode_raw(data)
