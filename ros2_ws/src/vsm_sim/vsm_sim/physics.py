@@ -46,7 +46,7 @@ law, or a truth file's own true values and imperfections (vsm_sim.truth); sim.ya
   load-unit legs in position mode or braked (k = 2e6 N/m on the reflected end-effector inertia,
   ~630 rad/s) and the springs near the end of their stroke; measured with stability_number():
   max |lambda h| = 0.63 with the load unit holding, 0.82 with the springs at 90 % stroke (h = 1 ms).
-  The force-mode speed limiter gain is bounded for the same reason (config/sim.yaml).
+  The force-mode speed limiter gain is bounded for the same reason (sim.yaml).
   A step that still leaves the valid state space (non-finite state, a spring outside its chamber
   range) raises SimulationDiverged and keeps the state of before the step.
 

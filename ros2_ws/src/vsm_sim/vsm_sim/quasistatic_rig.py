@@ -6,7 +6,7 @@ No inertia, no servo dynamics: after every step the end-effector is in static eq
     J†(x)ᵀ τ + J†_lu(x)ᵀ τ_lu + τ_ext = 0,    τ_i = F(|d_i(x)| - q_a,i)   (eq. 3.4, 3.12, 3.16/3.17)
 
   * VSM drives: an enabled drive moves its q_a toward the target at most at the drive's velocity
-    limit (config/sim.yaml vsm_drives.velocity_limit); a disabled or quick-stopped one holds.
+    limit (sim.yaml vsm_drives.velocity_limit); a disabled or quick-stopped one holds.
   * Load unit, both drives enabled in mode 'force': leg forces τ_lu = targets; the pose follows
     from the forward solve with the load f = -(J†_luᵀ τ_lu + τ_ext) the VSM carries
     (vsm_control.model.quasistatic.solve_forward, fixed point over the pose-dependent J†_lu).

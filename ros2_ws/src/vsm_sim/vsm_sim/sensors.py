@@ -133,7 +133,7 @@ class SensorReadings:
 
 
 class RigSensors:
-    """All sensors of the rig, configured from the `sensors:` section of config/sim.yaml."""
+    """All sensors of the rig, configured from the `sensors:` section of sim.yaml (vsm_sim.sim_config)."""
 
     def __init__(self, sensors_cfg: Mapping, seed: int | None = None):
         if "seed" not in sensors_cfg and seed is None:
@@ -149,7 +149,7 @@ class RigSensors:
 
     @classmethod
     def from_file(cls, path=None, seed: int | None = None) -> "RigSensors":
-        """Sensors from config/sim.yaml (or `path`)."""
+        """Sensors from sim.yaml (or `path`)."""
         from vsm_sim.sim_config import load_sim_config
 
         return cls(load_sim_config(path)["sensors"], seed=seed)

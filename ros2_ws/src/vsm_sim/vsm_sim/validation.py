@@ -11,7 +11,7 @@ Setup (as the thesis's section 4.5/4.7 computations): the rig of config/rig.yaml
 half stroke raised to d0 = 0.15 m ("increased by factor ten" for these load cases: with the rig's
 0.015 m a 20 % actuator motion would drive the springs past their stroke), actuator limits
 widened to the swept range and the work range opened to +-1 rad so the sweep is not cut off;
-joint damping 0.05 Nms/rad (config/sim.yaml). The dynamic model starts at rest in the
+joint damping 0.05 Nms/rad (sim.yaml). The dynamic model starts at rest in the
 quasi-static equilibrium of the first actuator positions; the load unit is enabled in force mode
 with 0 N (transparent), as the thesis's model had no load unit.
 
@@ -350,7 +350,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sample-dt", type=float, default=0.05, help="comparison sample interval [s]")
     ap.add_argument("--cases", nargs="+", default=list(LOAD_CASES), choices=list(LOAD_CASES))
     ap.add_argument("--chamber-model", choices=("adiabatic", "thermal"), default=None,
-                    help="override config/sim.yaml springs.chamber_model")
+                    help="override sim.yaml springs.chamber_model")
     args = ap.parse_args(argv)
     if not (args.duration > 0 and 0 < args.amplitude < 0.5 and args.sample_dt > 0):
         ap.error("duration and sample-dt must be > 0, amplitude in (0, 0.5)")
