@@ -2,10 +2,11 @@
 frames and bits per cycle and the ratio to the bus-limited rate at 1 Mbit/s. Driver and simulated
 rig in one process on python-can's virtual bus, with the driver node's ROS side running.
 
-500 Hz (the configured rate): the real `vsm_driver` LifecycleNode with `simulate:=true`,
-configured and activated, publishing RigState / joint_states at rig_state_rate and /diagnostics;
-a separate process plays the controller (ActuatorCommand at 100 Hz, a slow sine on all legs,
-and a RigState subscription), as vsm_controller does in operation.
+500 Hz (the configured rate): vsm_sim's simulated rig on an in-process virtual channel and the
+real `vsm_driver` LifecycleNode on it (interface virtual), configured and activated, publishing
+RigState / joint_states at RIG_STATE_RATE (stated explicitly, reported as rig_state_rate_hz) and
+/diagnostics; a separate process plays the controller (ActuatorCommand at 100 Hz, a slow sine on
+all legs, and a RigState subscription), as vsm_controller does in operation.
 1 kHz: the driver refuses that configuration on a real bus (bus load above its limit, see
 bus_load_fraction_1khz), so the node cannot be configured; the cycle runs with the bus-load check
 off (the virtual bus has no bitrate) and the same ROS publishers, fed from the cycle by the node's
@@ -19,7 +20,7 @@ time, which on this shared VM changes from minute to minute and bounds what any 
 
 Figures (flat keys, merged into bench/results.json as driver.<key>):
   cycle_hz, complete_fraction, period_err_us_{median,p99,max}, frames_per_cycle, bits_per_cycle,
-  bus_load_fraction, rate_vs_bus_limit (achieved rate / bus-limited rate at 1 Mbit/s, worst-case
+  rig_state_rate_hz (RigState / joint_states rate of both runs), bus_load_fraction, rate_vs_bus_limit (achieved rate / bus-limited rate at 1 Mbit/s, worst-case
   stuffing), cpu_cores (process CPU / wall), ros_side (1 if the ROS side ran), the same with _1khz,
   wake_margin_us_{median,max} (the cycle's adaptive wake margin, vsm_control.driver.timing),
   plus the context: timer_baseline_p99_us (the driver's deadline waiter with no work, same run),
@@ -51,6 +52,9 @@ from vsm_control.canbus.config import load_bus_config         # noqa: E402
 DURATION_500 = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS", "10"))        # per trial
 TRIALS_500 = int(os.environ.get("VSM_BENCH_DRIVER_TRIALS", "3"))
 DURATION_1K = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS_1KHZ", "5"))
+#: [Hz] RigState / joint_states publication rate of both runs (config/driver.yaml ros.rig_state_rate
+#: is 100 Hz; bench/results.json figures before it was set explicitly were taken at 50 Hz)
+RIG_STATE_RATE = float(os.environ.get("VSM_BENCH_DRIVER_RIG_STATE_RATE", "100"))
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
 COMMAND_FREQUENCY = 0.5       # [Hz]
@@ -127,7 +131,9 @@ def _cpu_seconds() -> float:
 
 
 def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
-    stats = cycle.timing_stats()
+    from vsm_control.driver.cycle_stats import timing_stats
+
+    stats = timing_stats(cycle.stop_recording())
     return {
         f"cycle_hz{suffix}": stats["cycles"] / seconds,
         f"complete_fraction{suffix}": stats["complete_fraction"],
@@ -207,8 +213,10 @@ def _run_500(cfg) -> dict:
     from vsm_control.driver.node import DriverNode
 
     channel = f"bench-driver-{os.getpid()}-{next(_channels)}"
+    sim = _start_sim(cfg.with_overrides(interface="virtual", channel=channel))
     rclpy.init()
-    node = DriverNode(parameter_overrides=[Parameter("simulate", value=True), Parameter("channel", value=channel)])
+    node = DriverNode(parameter_overrides=[Parameter("interface", value="virtual"), Parameter("channel", value=channel),
+                                           Parameter("rig_state_rate", value=RIG_STATE_RATE)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
@@ -225,13 +233,11 @@ def _run_500(cfg) -> dict:
         node.cycle.wait_cycles(500, 5.0)
         trials = []
         for _ in range(TRIALS_500):
-            node.cycle.reset_timing()
             probe = _start_host_probe(cfg.cycle_period, DURATION_500)
-            node.cycle.record_timing = True
+            node.cycle.record_timing()
             cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
             node.cycle.wait_cycles(int(DURATION_500 / cfg.cycle_period), DURATION_500 * 3)
             seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
-            node.cycle.record_timing = False
             trial = _figures(node.cycle, seconds, cpu, "")
             trial["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
             trial.update(_host_probe_figures(probe, ""))
@@ -240,7 +246,7 @@ def _run_500(cfg) -> dict:
         out["ros_side"] = 1
         out["rig_state_msgs_received"] = _controller_messages(controller)
         out["commands_rejected"] = node._rejected
-        out["driver_state_after"] = node.cycle.state
+        out["driver_state_after"] = str(node.cycle.state)
         out["fault_reason"] = node.cycle.fault_reason
         node.trigger_deactivate()
         return out
@@ -251,43 +257,49 @@ def _run_500(cfg) -> dict:
         node.safe_stop()
         node.destroy_node()
         rclpy.shutdown()
+        sim.stop()
+
+
+def _start_sim(cfg):
+    """vsm_sim's simulated rig (quasi-static model) on cfg's in-process virtual channel."""
+    import can
+
+    from vsm_control.driver.safety import load_safety_limits
+    from vsm_sim.devices import SimRig
+    from vsm_sim.quasistatic_rig import QuasiStaticRig
+
+    bus = can.Bus(interface="virtual", channel=cfg.channel)
+    return SimRig(cfg, QuasiStaticRig(load_safety_limits().params), bus=bus).start()
 
 
 def _run_1khz(cfg) -> dict:
-    import can
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from vsm_control.canbus.network import RigBus
-    from vsm_control.driver.cycle import DriverCycle
-    from vsm_control.driver.node import build_diagnostics, build_joint_state, build_rig_state, cycles_per_publication
-    from vsm_control.driver.publishing import CyclePublisher
+    from vsm_control import topics
+    from vsm_control.driver.bringup import bring_down, bring_up
+    from vsm_control.driver.diagnostics import build_diagnostics
+    from vsm_control.driver.messages import build_joint_state, build_rig_state
+    from vsm_control.driver.publishing import CyclePublisher, cycles_per_publication
     from vsm_control.driver.safety import CommandRejected, load_safety_limits
     from vsm_interfaces.msg import ActuatorCommand, RigState
-    from vsm_sim.devices import SimRig
-    from vsm_sim.quasistatic_rig import QuasiStaticRig
 
     channel = f"bench-driver-1k-{os.getpid()}-{next(_channels)}"
     fast = cfg.with_overrides(channel=channel, cycle_period=0.001)
     limits = load_safety_limits()
-    sim = SimRig(fast, QuasiStaticRig(limits.params), bus=can.Bus(interface="virtual", channel=channel)).start()
-    bus = RigBus(fast, check_load=False)
+    sim = _start_sim(fast)
     rclpy.init()
     node = rclpy.create_node("vsm_driver_1khz")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
-    cycle = None
+    session = None
     publisher = None
     try:
-        bus.open()
-        bus.configure(limits.vsm_position_limits, limits.load_position_limits)
-        bus.start_nodes()
-        cycle = DriverCycle(bus, limits)
-        cycle.start()
-        cycle.enable()
+        session = bring_up(fast, limits, check_load=False)
+        cycle, bus = session.cycle, session.bus
         rig_pub = node.create_publisher(RigState, topics.RIG_STATE, topics.STATE_QOS)
         joint_pub = node.create_publisher(JointState, topics.JOINT_STATES, topics.STATE_QOS)
         diag_pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.STATE_QOS)
@@ -308,12 +320,12 @@ def _run_1khz(cfg) -> dict:
 
         def publish_diag():
             arr = DiagnosticArray()
-            arr.status = build_diagnostics(cycle.snapshot(), bus, limits)
+            arr.status = build_diagnostics(cycle.snapshot(), bus.cfg, bus.load, limits)
             diag_pub.publish(arr)
 
         node.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, on_command, topics.COMMAND_QOS)
         publisher = CyclePublisher()
-        publisher.add(cycle, "rig_state", cycles_per_publication(limits.rig_state_rate, fast.cycle_period),
+        publisher.add(cycle, "rig_state", cycles_per_publication(RIG_STATE_RATE, fast.cycle_period),
                       publish_state)
         publisher.add(cycle, "diagnostics", cycles_per_publication(limits.diagnostics_rate, fast.cycle_period),
                       publish_diag)
@@ -323,7 +335,7 @@ def _run_1khz(cfg) -> dict:
         controller = _start_controller_process(q0, DURATION_1K + 4.0)
         cycle.wait_cycles(1000, 5.0)
         probe = _start_host_probe(fast.cycle_period, DURATION_1K)
-        cycle.record_timing = True
+        cycle.record_timing()
         cpu0, t0, ticks0 = _cpu_seconds(), time.monotonic(), _cpu_ticks()
         cycle.wait_cycles(int(DURATION_1K / fast.cycle_period), DURATION_1K * 3)
         seconds, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
@@ -332,7 +344,7 @@ def _run_1khz(cfg) -> dict:
         out.update(_host_probe_figures(probe, "_1khz"))
         out["ros_side_1khz"] = 1
         out["rig_state_msgs_received_1khz"] = _controller_messages(controller)
-        out["driver_state_after_1khz"] = cycle.state
+        out["driver_state_after_1khz"] = str(cycle.state)
         return out
     finally:
         executor.shutdown()
@@ -340,9 +352,8 @@ def _run_1khz(cfg) -> dict:
             spin.join(timeout=2.0)
         if publisher is not None:
             publisher.stop()
-        if cycle is not None:
-            cycle.stop()
-        bus.close()
+        if session is not None:
+            bring_down(session)
         sim.stop()
         node.destroy_node()
         rclpy.shutdown()
@@ -354,6 +365,7 @@ def run() -> dict:
     load_1k = compute_bus_load(cfg, cycle_period=0.001)
     out = {
         "loadavg_1min": os.getloadavg()[0],
+        "rig_state_rate_hz": RIG_STATE_RATE,
         "frames_per_cycle": load.cyclic_frames,
         "bits_per_cycle": load.cyclic_bits,
         "bits_per_cycle_unstuffed": load.cyclic_bits_nominal,

@@ -37,7 +37,10 @@ cycle:
   state_change_timeout: 0.5   # [s] CiA 402 transitions driven through the cyclic RPDO must finish in this time
   quick_stop_hold: 0.05       # [s] time in QUICK STOP ACTIVE before the fault reaction disables voltage
   timer_slack_ns: 1000        # PR_SET_TIMERSLACK of the cycle thread (Linux; default 50 us)
-  sched_fifo_priority: 0      # SCHED_FIFO priority of the cycle thread; 0 = leave the default policy
+  # Real-time settings of the cycle thread (vsm_control.driver.realtime); one the OS refuses (e.g. SCHED_FIFO
+  # without CAP_SYS_NICE) is logged with the reason and the thread runs without it.
+  sched_fifo_priority: 0      # SCHED_FIFO priority 1..99 of the cycle thread; 0 = leave the default policy
+  cpu_affinity: []            # CPUs the cycle thread is pinned to (e.g. [1]); empty = leave as inherited
   gil_switch_interval: 0.0005 # [s] sys.setswitchinterval while the cycle runs (default 5 ms delays the cycle thread)
   # Waiting for the SYNC deadline (vsm_control.driver.timing): sleep until `margin` before it, then
   # spin (releasing the GIL, except for the last `hold`). The margin follows the measured wake-up

@@ -6,4 +6,3 @@
     interface: socketcan
     channel: can0
     bitrate: 1000000          # [bit/s] (socketcan: set with `ip link`; the driver checks the bus load against it)
-    simulate: false

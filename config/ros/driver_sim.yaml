@@ -1,15 +1,14 @@
-# ROS parameters of the driver on a simulated rig: inside the driver's process (simulate: true, the
-# in-process virtual CAN bus), or with overrides on the rig process's bridge
-# (vsm_control.demo.system.remote_rig_driver_process: simulate false, interface remote, 4 ms cycle).
+# ROS parameters of the driver on a simulated rig: vsm_sim's rig as its own process behind
+# python-can-remote's websocket bridge on loopback (`vsm_sim rig --serve 127.0.0.1:54701`), the
+# driver on it with interface remote (vsm_control.demo.system.remote_rig_driver_process overrides
+# the port). The bridge carries a 4 ms cycle's frames completely, not a 2 ms one's.
 # Bus layout, scaling and limits: config/can_bus.yaml, config/driver.yaml, config/rig.yaml.
 # Keyed /** so the file applies to the node under any name or namespace (-r __ns:=/rig1).
 /**:
   ros__parameters:
-    interface: virtual
-    channel: vsm_sim_rig
-    simulate: true            # vsm_sim's simulated CANopen devices on the same bus, in this process
-    sim_model: dynamic        # vsm_sim.physics.DynamicRig (quasistatic: the model's forward solve)
-    sim_sensor_noise: true    # sensor noise/offset/quantisation of config/sim.yaml
+    interface: remote
+    channel: ws://127.0.0.1:54701/
+    cycle_period: 0.004           # [s] 250 Hz on the bridge (the rig's own bus: 2 ms, config/can_bus.yaml)
     # The simulated rig shares this machine with the driver, the controller and the demo: on a busy
     # 2-core VM its devices are now and then 100-200 ms late, which would trip the hardware
     # tolerances of config/can_bus.yaml (25 SYNCs, 0.2 s). Simulation only; driver_rig.yaml keeps those.

@@ -55,7 +55,7 @@ def test_eds_device_profiles():
     (lambda r: r["pdo_profiles"]["vsm_drive"]["tpdo"][0].__setitem__("map", [[0x6041, 0, 12]]), "byte-aligned"),
     (lambda r: r["pdo_profiles"]["vsm_drive"]["rpdo"][0].__setitem__("cob_base", 0x180), "already used"),
     (lambda r: r["devices"].pop(2), "3 VSM drives"),
-    (lambda r: r["bus"].__setitem__("cycle_period", -0.002), "bus.cycle_period: must be finite and > 0"),
+    (lambda r: r["bus"].__setitem__("cycle_period", -0.002), "bus.cycle_period: must be > 0"),
     (lambda r: r["heartbeat"].__setitem__("consumer_timeout", 0.01), "consumer_timeout must exceed"),
     (lambda r: r["devices"][5]["channels"].pop(0), "expected 3 channel"),
 ])

@@ -8,7 +8,7 @@ import threading
 import pytest
 
 from vsm_control.canbus.config import load_bus_config
-from vsm_control.driver.publishing import CyclePublisher
+from vsm_control.driver.publishing import CyclePublisher, cycles_per_publication
 from vsm_control.driver.timing import DeadlineWaiter, WakeMarginPolicy
 
 PERIOD = 0.002              # [s]
@@ -204,3 +204,10 @@ def _wait_for(predicate, timeout: float = 2.0) -> bool:
         return predicate()
     finally:
         deadline.cancel()
+
+
+@pytest.mark.parametrize("rate, period, every", [(50.0, 0.002, 10), (100.0, 0.002, 5), (100.0, 0.004, 3),
+                                                 (500.0, 0.002, 1), (2000.0, 0.002, 1), (2.0, 0.004, 125)])
+def test_publication_decimation_never_exceeds_the_requested_rate(rate, period, every):
+    assert cycles_per_publication(rate, period) == every
+    assert 1.0 / (every * period) <= rate or every == 1

@@ -183,3 +183,8 @@ def section_number(section: Mapping, key: str, where: str, *, positive: bool = F
                    nonneg: bool = False) -> float:
     """`section[key]` as a number named '<where>.<key>'."""
     return number(require(section, key, where), f"{where}.{key}", positive=positive, nonneg=nonneg)
+
+
+def section_integer(section: Mapping, key: str, where: str, *, lo: int | None = None, hi: int | None = None) -> int:
+    """`section[key]` as an integer named '<where>.<key>'."""
+    return integer(require(section, key, where), f"{where}.{key}", lo=lo, hi=hi)

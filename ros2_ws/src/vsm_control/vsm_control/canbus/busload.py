@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .config import BusConfig
+from .errors import CanBusError
 
 STANDARD_ID_STUFFABLE_BITS = 34
 EXTENDED_ID_STUFFABLE_BITS = 54
@@ -36,7 +37,7 @@ HEARTBEAT_DLC = 1
 SYNC_DLC = 0                    # SYNC without counter
 
 
-class BusOverloadError(RuntimeError):
+class BusOverloadError(CanBusError, RuntimeError):
     """The configured cycle does not fit on the bus."""
 
 

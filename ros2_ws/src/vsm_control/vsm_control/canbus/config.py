@@ -10,7 +10,6 @@ Units: seconds, bit/s, and SI per device count for the scaling entries.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -19,7 +18,9 @@ import canopen
 import yaml
 from canopen.objectdictionary import ObjectDictionary
 
-from vsm_control.config import config_path
+from vsm_control.config import ConfigError, config_path, integer, require, section_integer, section_number
+
+from .errors import CanBusError
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
@@ -40,7 +41,7 @@ MAX_STANDARD_COB_ID = 0x7FF
 CONFIG_FILE = "can_bus.yaml"
 
 
-class BusConfigError(ValueError):
+class BusConfigError(CanBusError, ValueError):
     """The bus configuration file is inconsistent or incomplete."""
 
 
@@ -153,6 +154,7 @@ class BusConfig:
     spin_switch_interval: float
     timer_slack_ns: int
     sched_fifo_priority: int
+    cpu_affinity: tuple[int, ...]            # CPUs of the cycle thread; empty: leave as inherited
     gil_switch_interval: float
     gc_freeze: bool
     complete_window: int
@@ -228,42 +230,26 @@ def object_dictionary(eds: Path, node_id: int) -> ObjectDictionary:
     return canopen.import_od(str(eds), node_id)
 
 
-def _require(mapping: Mapping[str, Any], key: str, where: str) -> Any:
-    if not isinstance(mapping, Mapping) or key not in mapping:
-        raise BusConfigError(f"{where}: missing '{key}'")
-    return mapping[key]
-
-
-def _positive(value: Any, where: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise BusConfigError(f"{where}: expected a number, got {value!r}") from exc
-    if not math.isfinite(v) or v <= 0.0:
-        raise BusConfigError(f"{where}: must be finite and > 0, got {value!r}")
-    return v
-
-
 def _parse_pdos(raw_list: Any, direction: str, node_id: int, where: str) -> tuple[PdoConfig, ...]:
     pdos = []
     for i, raw in enumerate(raw_list or []):
         w = f"{where}.{direction}[{i}]"
-        number = int(_require(raw, "number", w))
+        number = integer(require(raw, "number", w), f"{w}.number")
         if not 1 <= number <= 4:
             raise BusConfigError(f"{w}: PDO number must be 1..4, got {number}")
         entries = []
-        for e in _require(raw, "map", w):
-            if len(e) != 3:
+        for e in require(raw, "map", w):
+            if not isinstance(e, (list, tuple)) or len(e) != 3:
                 raise BusConfigError(f"{w}: map entries are [index, subindex, bits], got {e!r}")
-            index, subindex, bits = (int(x) for x in e)
+            index, subindex, bits = (integer(x, f"{w}.map") for x in e)
             if bits not in (8, 16, 32):
                 raise BusConfigError(f"{w}: only byte-aligned 8/16/32-bit entries are supported, got {bits}")
             entries.append(PdoEntry(index, subindex, bits))
-        trans_type = int(_require(raw, "trans_type", w))
+        trans_type = section_integer(raw, "trans_type", w)
         if not (1 <= trans_type <= 240 or trans_type in (254, 255)):
             raise BusConfigError(f"{w}: transmission type {trans_type} not supported (1..240, 254, 255)")
         pdo = PdoConfig(direction=direction, number=number,
-                        cob_id=int(_require(raw, "cob_base", w)) + node_id,
+                        cob_id=section_integer(raw, "cob_base", w) + node_id,
                         trans_type=trans_type, entries=tuple(entries),
                         event=bool(raw.get("event", False)))
         if pdo.bits > CLASSIC_CAN_MAX_BITS:
@@ -278,99 +264,115 @@ def _parse_pdos(raw_list: Any, direction: str, node_id: int, where: str) -> tupl
     return tuple(pdos)
 
 
-def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None = None) -> BusConfig:
-    """Build a BusConfig from the parsed YAML mapping (see config/can_bus.yaml for the schema)."""
-    bus = _require(raw, "bus", "can_bus")
-    hb = _require(raw, "heartbeat", "can_bus")
-    sdo = _require(raw, "sdo", "can_bus")
-    cyc = _require(raw, "cycle", "can_bus")
-    wake = _require(cyc, "wake", "cycle")
-    profiles = _require(raw, "pdo_profiles", "can_bus")
-    devices = []
-    for i, d in enumerate(_require(raw, "devices", "can_bus")):
-        where = f"devices[{i}]"
-        name = str(_require(d, "name", where))
-        where = f"device {name}"
-        role = str(_require(d, "role", where))
-        if role not in ROLES:
-            raise BusConfigError(f"{where}: unknown role {role!r} (one of {ROLES})")
-        node_id = int(_require(d, "node_id", where))
-        if not 1 <= node_id <= 127:
-            raise BusConfigError(f"{where}: node id must be 1..127, got {node_id}")
-        eds = (base_dir / str(_require(d, "eds", where))).resolve()
-        if not eds.is_file():
-            raise BusConfigError(f"{where}: EDS file {eds} not found")
-        profile_name = str(_require(d, "pdo", where))
-        profile = profiles.get(profile_name) if isinstance(profiles, Mapping) else None
-        if profile is None:
-            raise BusConfigError(f"{where}: unknown pdo profile {profile_name!r}")
-        identity = _require(d, "identity", where)
-        scaling = d.get("scaling", {}) or {}
-        channels = tuple(
-            ChannelConfig(subindex=int(_require(c, "subindex", where)), name=str(_require(c, "name", where)),
-                          quantity=str(_require(c, "quantity", where)),
-                          decimal_digits=int(_require(c, "decimal_digits", where)),
-                          leg=None if c.get("leg") is None else int(c["leg"]))
-            for c in d.get("channels", []) or [])
-        for c in channels:
-            if c.quantity not in QUANTITIES:
-                raise BusConfigError(f"{where}: channel {c.name}: unknown quantity {c.quantity!r}")
-        dev = DeviceConfig(
-            name=name, role=role, node_id=node_id, eds=eds, pdo_profile=profile_name,
-            rpdos=_parse_pdos(profile.get("rpdo"), "rpdo", node_id, where),
-            tpdos=_parse_pdos(profile.get("tpdo"), "tpdo", node_id, where),
-            vendor_id=int(_require(identity, "vendor_id", where)),
-            product_code=int(_require(identity, "product_code", where)),
-            modes_of_operation=(None if profile.get("modes_of_operation") is None
-                                else int(profile["modes_of_operation"])),
-            leg=None if d.get("leg") is None else int(d["leg"]),
-            position_scale=(None if scaling.get("position") is None
-                            else _positive(scaling["position"], f"{where}.scaling.position")),
-            rated_force=(None if scaling.get("rated_force") is None
-                         else _positive(scaling["rated_force"], f"{where}.scaling.rated_force")),
-            channels=channels,
-        )
-        devices.append(dev)
-    cfg = BusConfig(
-        interface=str(_require(bus, "interface", "bus")),
-        channel=str(_require(bus, "channel", "bus")),
-        bitrate=int(_positive(_require(bus, "bitrate", "bus"), "bus.bitrate")),
-        cycle_period=_positive(_require(bus, "cycle_period", "bus"), "bus.cycle_period"),
-        sync_cob_id=int(_require(bus, "sync_cob_id", "bus")),
-        max_load_fraction=_positive(_require(bus, "max_load_fraction", "bus"), "bus.max_load_fraction"),
-        heartbeat_period=_positive(_require(hb, "producer_period", "heartbeat"), "heartbeat.producer_period"),
-        heartbeat_timeout=_positive(_require(hb, "consumer_timeout", "heartbeat"), "heartbeat.consumer_timeout"),
-        first_heartbeat_timeout=_positive(_require(hb, "first_heartbeat_timeout", "heartbeat"),
-                                          "heartbeat.first_heartbeat_timeout"),
-        sdo_timeout=_positive(_require(sdo, "response_timeout", "sdo"), "sdo.response_timeout"),
-        feedback_missed_cycles=int(_positive(_require(cyc, "feedback_missed_cycles", "cycle"),
-                                             "cycle.feedback_missed_cycles")),
-        stall_grace=_positive(_require(cyc, "stall_grace", "cycle"), "cycle.stall_grace"),
-        state_change_timeout=_positive(_require(cyc, "state_change_timeout", "cycle"), "cycle.state_change_timeout"),
-        quick_stop_hold=_positive(_require(cyc, "quick_stop_hold", "cycle"), "cycle.quick_stop_hold"),
-        wake_margin_min=float(_require(wake, "margin_min", "cycle.wake")),
-        wake_margin_max=float(_require(wake, "margin_max", "cycle.wake")),
-        wake_margin_quantile=float(_require(wake, "quantile", "cycle.wake")),
-        wake_margin_guard=float(_require(wake, "guard", "cycle.wake")),
-        wake_margin_window=int(_positive(_require(wake, "window", "cycle.wake"), "cycle.wake.window")),
-        wake_margin_update_every=int(_positive(_require(wake, "update_every", "cycle.wake"),
-                                               "cycle.wake.update_every")),
-        wake_hold=float(_require(wake, "hold", "cycle.wake")),
-        wake_max_spin_share=float(_require(wake, "max_spin_share", "cycle.wake")),
-        spin_switch_interval=_positive(_require(wake, "spin_switch_interval", "cycle.wake"),
-                                       "cycle.wake.spin_switch_interval"),
-        timer_slack_ns=int(_require(cyc, "timer_slack_ns", "cycle")),
-        sched_fifo_priority=int(_require(cyc, "sched_fifo_priority", "cycle")),
-        gil_switch_interval=_positive(_require(cyc, "gil_switch_interval", "cycle"), "cycle.gil_switch_interval"),
-        gc_freeze=bool(cyc.get("gc_freeze", False)),
-        complete_window=int(_positive(_require(cyc, "complete_window", "cycle"), "cycle.complete_window")),
-        error_frames_fault=int(_positive(_require(cyc, "error_frames_fault", "cycle"), "cycle.error_frames_fault")),
-        error_window=_positive(_require(cyc, "error_window", "cycle"), "cycle.error_window"),
-        devices=tuple(devices),
-        source=source,
+def _optional_int(mapping: Mapping[str, Any], key: str, where: str) -> int | None:
+    return None if mapping.get(key) is None else integer(mapping[key], f"{where}.{key}")
+
+
+def _optional_positive(mapping: Mapping[str, Any], key: str, where: str) -> float | None:
+    return None if mapping.get(key) is None else section_number(mapping, key, where, positive=True)
+
+
+def _parse_device(d: Mapping[str, Any], i: int, profiles: Any, base_dir: Path) -> DeviceConfig:
+    name = str(require(d, "name", f"devices[{i}]"))
+    where = f"device {name}"
+    role = str(require(d, "role", where))
+    if role not in ROLES:
+        raise BusConfigError(f"{where}: unknown role {role!r} (one of {ROLES})")
+    node_id = section_integer(d, "node_id", where)
+    if not 1 <= node_id <= 127:
+        raise BusConfigError(f"{where}: node id must be 1..127, got {node_id}")
+    eds = (base_dir / str(require(d, "eds", where))).resolve()
+    if not eds.is_file():
+        raise BusConfigError(f"{where}: EDS file {eds} not found")
+    profile_name = str(require(d, "pdo", where))
+    profile = profiles.get(profile_name) if isinstance(profiles, Mapping) else None
+    if profile is None:
+        raise BusConfigError(f"{where}: unknown pdo profile {profile_name!r}")
+    identity = require(d, "identity", where)
+    scaling = d.get("scaling", {}) or {}
+    channels = tuple(
+        ChannelConfig(subindex=section_integer(c, "subindex", where), name=str(require(c, "name", where)),
+                      quantity=str(require(c, "quantity", where)),
+                      decimal_digits=section_integer(c, "decimal_digits", where), leg=_optional_int(c, "leg", where))
+        for c in d.get("channels", []) or [])
+    for c in channels:
+        if c.quantity not in QUANTITIES:
+            raise BusConfigError(f"{where}: channel {c.name}: unknown quantity {c.quantity!r}")
+    return DeviceConfig(
+        name=name, role=role, node_id=node_id, eds=eds, pdo_profile=profile_name,
+        rpdos=_parse_pdos(profile.get("rpdo"), "rpdo", node_id, where),
+        tpdos=_parse_pdos(profile.get("tpdo"), "tpdo", node_id, where),
+        vendor_id=section_integer(identity, "vendor_id", where),
+        product_code=section_integer(identity, "product_code", where),
+        modes_of_operation=_optional_int(profile, "modes_of_operation", where),
+        leg=_optional_int(d, "leg", where),
+        position_scale=_optional_positive(scaling, "position", f"{where}.scaling"),
+        rated_force=_optional_positive(scaling, "rated_force", f"{where}.scaling"),
+        channels=channels,
     )
+
+
+def parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None = None) -> BusConfig:
+    """Build a BusConfig from the parsed YAML mapping (see config/can_bus.yaml for the schema).
+    Raises BusConfigError naming the field."""
+    try:
+        cfg = _parse_bus_config(raw, base_dir, source)
+    except ConfigError as exc:          # a field validator of vsm_control.config
+        raise BusConfigError(str(exc)) from None
     _validate_bus(cfg)
     return cfg
+
+
+def _parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | None) -> BusConfig:
+    bus = require(raw, "bus", "can_bus")
+    hb = require(raw, "heartbeat", "can_bus")
+    sdo = require(raw, "sdo", "can_bus")
+    cyc = require(raw, "cycle", "can_bus")
+    wake = require(cyc, "wake", "cycle")
+    profiles = require(raw, "pdo_profiles", "can_bus")
+    devices = tuple(_parse_device(d, i, profiles, base_dir) for i, d in enumerate(require(raw, "devices", "can_bus")))
+
+    def positive(section, key, where):
+        return section_number(section, key, where, positive=True)
+
+    def count(section, key, where):
+        return section_integer(section, key, where, lo=1)
+
+    return BusConfig(
+        interface=str(require(bus, "interface", "bus")),
+        channel=str(require(bus, "channel", "bus")),
+        bitrate=count(bus, "bitrate", "bus"),
+        cycle_period=positive(bus, "cycle_period", "bus"),
+        sync_cob_id=section_integer(bus, "sync_cob_id", "bus"),
+        max_load_fraction=positive(bus, "max_load_fraction", "bus"),
+        heartbeat_period=positive(hb, "producer_period", "heartbeat"),
+        heartbeat_timeout=positive(hb, "consumer_timeout", "heartbeat"),
+        first_heartbeat_timeout=positive(hb, "first_heartbeat_timeout", "heartbeat"),
+        sdo_timeout=positive(sdo, "response_timeout", "sdo"),
+        feedback_missed_cycles=count(cyc, "feedback_missed_cycles", "cycle"),
+        stall_grace=positive(cyc, "stall_grace", "cycle"),
+        state_change_timeout=positive(cyc, "state_change_timeout", "cycle"),
+        quick_stop_hold=positive(cyc, "quick_stop_hold", "cycle"),
+        wake_margin_min=section_number(wake, "margin_min", "cycle.wake"),
+        wake_margin_max=section_number(wake, "margin_max", "cycle.wake"),
+        wake_margin_quantile=section_number(wake, "quantile", "cycle.wake"),
+        wake_margin_guard=section_number(wake, "guard", "cycle.wake"),
+        wake_margin_window=count(wake, "window", "cycle.wake"),
+        wake_margin_update_every=count(wake, "update_every", "cycle.wake"),
+        wake_hold=section_number(wake, "hold", "cycle.wake"),
+        wake_max_spin_share=section_number(wake, "max_spin_share", "cycle.wake"),
+        spin_switch_interval=positive(wake, "spin_switch_interval", "cycle.wake"),
+        timer_slack_ns=section_integer(cyc, "timer_slack_ns", "cycle", lo=0),
+        sched_fifo_priority=section_integer(cyc, "sched_fifo_priority", "cycle", lo=0, hi=99),
+        cpu_affinity=tuple(integer(c, "cycle.cpu_affinity", lo=0) for c in cyc.get("cpu_affinity") or ()),
+        gil_switch_interval=positive(cyc, "gil_switch_interval", "cycle"),
+        gc_freeze=bool(cyc.get("gc_freeze", False)),
+        complete_window=count(cyc, "complete_window", "cycle"),
+        error_frames_fault=count(cyc, "error_frames_fault", "cycle"),
+        error_window=positive(cyc, "error_window", "cycle"),
+        devices=devices,
+        source=source,
+    )
 
 
 def _validate_bus(cfg: BusConfig) -> None:

@@ -26,6 +26,7 @@ from canopen.profiles.p402 import BaseNode402
 
 from . import cia402
 from .config import BusConfig, ChannelConfig, DeviceConfig, PdoConfig, object_dictionary
+from .errors import CanBusError
 from .pdo import PdoLayout, mapping_value
 from .scaling import to_counts
 
@@ -34,7 +35,7 @@ EMCY_ERROR_RESET = 0x0000
 MILLI = 1e3
 
 
-class DeviceConfigurationError(RuntimeError):
+class DeviceConfigurationError(CanBusError, RuntimeError):
     """A device did not answer, is not the configured device, or refused its configuration."""
 
 

@@ -20,6 +20,7 @@ from canopen import objectdictionary
 from canopen.objectdictionary import ObjectDictionary
 
 from .config import CLASSIC_CAN_MAX_BITS, PdoConfig, PdoEntry
+from .errors import CanBusError
 
 _STRUCT_CODES = {
     (objectdictionary.INTEGER8, 8): "b",
@@ -31,7 +32,7 @@ _STRUCT_CODES = {
 }
 
 
-class PdoLayoutError(ValueError):
+class PdoLayoutError(CanBusError, ValueError):
     """A PDO mapping that cannot be carried (unknown object, wrong size, too long, not mappable)."""
 
 

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import math
 
+from .errors import CanBusError
+
 INT16_RANGE = (-(1 << 15), (1 << 15) - 1)
 INT32_RANGE = (-(1 << 31), (1 << 31) - 1)
 
 
-class ScalingError(ValueError):
+class ScalingError(CanBusError, ValueError):
     """An SI value that cannot be represented in the device's integer object."""
 
 

@@ -10,10 +10,17 @@ ros2_control), and the executor wakes only for commands and services.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from typing import Callable
 
 logger = logging.getLogger(__name__)
+
+
+def cycles_per_publication(rate: float, cycle_period: float) -> int:
+    """Driver cycles between two publications: the fewest that keep the rate at most `rate` [Hz]
+    (at least 1: at most once a cycle)."""
+    return max(1, math.ceil(1.0 / (rate * cycle_period) - 1e-9))
 
 
 class CyclePublisher:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsm_control.config import config_path, load_yaml, require, section_number
+from vsm_control.config import config_path, load_yaml, require, section_integer, section_number
 from vsm_control.model import kinematics
 from vsm_control.model.params import VSMParams, load_params
 
@@ -88,14 +88,6 @@ class SafetyLimits:
         return [(float(a), float(b)) for a, b in zip(self.load_min, self.load_max)]
 
 
-def _positive(section: dict, key: str, where: str) -> float:
-    return section_number(section, key, where, positive=True)
-
-
-def _nonneg(section: dict, key: str, where: str) -> float:
-    return section_number(section, key, where, nonneg=True)
-
-
 def load_safety_limits(driver_config: str | Path | None = None,
                        params: VSMParams | None = None) -> SafetyLimits:
     """Combine config/driver.yaml with the rig parameters (config/rig.yaml)."""
@@ -110,26 +102,27 @@ def load_safety_limits(driver_config: str | Path | None = None,
     return SafetyLimits(
         params=params,
         actuator_min=np.array(lim.actuator_min, dtype=float), actuator_max=np.array(lim.actuator_max, dtype=float),
-        vsm_velocity_limit=_positive(vsm, "velocity_limit", "vsm_drives"),
-        vsm_position_margin=_nonneg(vsm, "position_margin", "vsm_drives"),
+        vsm_velocity_limit=section_number(vsm, "velocity_limit", "vsm_drives", positive=True),
+        vsm_position_margin=section_number(vsm, "position_margin", "vsm_drives", nonneg=True),
         load_min=np.array(lu.actuator_min, dtype=float), load_max=np.array(lu.actuator_max, dtype=float),
         load_max_force=float(lu.max_leg_force),
-        load_velocity_limit=_positive(load, "velocity_limit", "load_drives"),
-        load_force_rate_limit=_positive(load, "force_rate_limit", "load_drives"),
-        load_position_margin=_nonneg(load, "position_margin", "load_drives"),
-        max_leg_force=float(lim.max_leg_force), force_margin=_nonneg(fb, "force_margin", "feedback"),
+        load_velocity_limit=section_number(load, "velocity_limit", "load_drives", positive=True),
+        load_force_rate_limit=section_number(load, "force_rate_limit", "load_drives", positive=True),
+        load_position_margin=section_number(load, "position_margin", "load_drives", nonneg=True),
+        max_leg_force=float(lim.max_leg_force),
+        force_margin=section_number(fb, "force_margin", "feedback", nonneg=True),
         max_chamber_pressure=float(lim.max_chamber_pressure), max_spring_stroke=float(lim.max_spring_stroke),
         pitch_range=tuple(lim.pitch_range), roll_range=tuple(lim.roll_range),
-        pose_margin=_nonneg(fb, "pose_margin", "feedback"),
-        plausibility_tolerance=_positive(fb, "plausibility_force_tolerance", "feedback"),
-        plausibility_cycles=int(_positive(fb, "plausibility_cycles", "feedback")),
-        watchdog_timeout=_positive(cmd, "watchdog_timeout", "command"),
-        max_command_age=_positive(cmd, "max_age", "command"),
-        enable_timeout=_positive(en, "timeout", "enable"),
-        disable_timeout=_positive(en, "disable_timeout", "enable"),
-        rig_state_rate=_positive(ros, "rig_state_rate", "ros"),
-        diagnostics_rate=_positive(ros, "diagnostics_rate", "ros"),
-        stale_sensor_age=_positive(ros, "stale_sensor_age", "ros"),
+        pose_margin=section_number(fb, "pose_margin", "feedback", nonneg=True),
+        plausibility_tolerance=section_number(fb, "plausibility_force_tolerance", "feedback", positive=True),
+        plausibility_cycles=section_integer(fb, "plausibility_cycles", "feedback", lo=1),
+        watchdog_timeout=section_number(cmd, "watchdog_timeout", "command", positive=True),
+        max_command_age=section_number(cmd, "max_age", "command", positive=True),
+        enable_timeout=section_number(en, "timeout", "enable", positive=True),
+        disable_timeout=section_number(en, "disable_timeout", "enable", positive=True),
+        rig_state_rate=section_number(ros, "rig_state_rate", "ros", positive=True),
+        diagnostics_rate=section_number(ros, "diagnostics_rate", "ros", positive=True),
+        stale_sensor_age=section_number(ros, "stale_sensor_age", "ros", positive=True),
     )
 
 
@@ -196,7 +189,8 @@ def validate_load_command(limits: SafetyLimits, mode: int, torque=None, leg_targ
         try:
             forces = kinematics.load_unit_leg_forces(limits.params.load_unit, pose, tau)
         except (ValueError, np.linalg.LinAlgError) as exc:
-            raise CommandRejected(f"torque {tau.tolist()} Nm cannot be mapped at pose {list(pose)}: {exc}") from None
+            raise CommandRejected(f"torque {tau.tolist()} Nm cannot be mapped at pose "
+                                  f"{[float(v) for v in pose]}: {exc}") from None
     for i, f in enumerate(forces):
         if abs(f) > limits.load_max_force:
             raise CommandRejected(f"load leg {i + 1} force {f:.1f} N beyond the {limits.load_max_force:.0f} N limit")

@@ -1,6 +1,7 @@
-"""The `vsm_driver` LifecycleNode with its in-process simulated rig (simulate:=true): lifecycle
-transitions, RigState / joint_states / diagnostics content, commands through ROS, a refused bus
-configuration, and the recover service. Needs the built workspace (vsm_interfaces)."""
+"""The `vsm_driver` LifecycleNode on python-can's in-process virtual bus, with vsm_sim's simulated
+rig started by the test on the same channel (the node is the unchanged driver with interface
+virtual): lifecycle transitions, RigState / joint_states / diagnostics content, commands through
+ROS, a refused bus configuration, and the recover service. Needs the built workspace (vsm_interfaces)."""
 from __future__ import annotations
 
 import itertools
@@ -8,6 +9,7 @@ import os
 import threading
 import time
 
+import can
 import numpy as np
 import pytest
 import rclpy
@@ -21,19 +23,30 @@ from std_srvs.srv import Trigger
 
 from vsm_control import topics
 from vsm_control.canbus import cia402
+from vsm_control.canbus.config import load_bus_config
 from vsm_control.driver.node import DriverNode
+from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
+from vsm_sim.devices import SimRig
 from vsm_sim.faults import FaultInjector
+from vsm_sim.quasistatic_rig import QuasiStaticRig
 
 _ids = itertools.count()
 WAIT = 10.0
 
 
+def start_sim_rig(channel: str) -> SimRig:
+    """vsm_sim's simulated rig (quasi-static model) on the in-process virtual `channel`."""
+    cfg = load_bus_config().with_overrides(interface="virtual", channel=channel)
+    return SimRig(cfg, QuasiStaticRig(load_params()), bus=can.Bus(interface="virtual", channel=channel)).start()
+
+
 class RosBench:
     def __init__(self, **params):
+        channel = f"vsm-node-test-{os.getpid()}-{next(_ids)}"
+        self.sim = start_sim_rig(channel)
         rclpy.init()
-        overrides = [Parameter("simulate", value=True),
-                     Parameter("channel", value=f"vsm-node-test-{os.getpid()}-{next(_ids)}")]
+        overrides = [Parameter("interface", value="virtual"), Parameter("channel", value=channel)]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.node = DriverNode(parameter_overrides=overrides)
         self.probe = rclpy.create_node("driver_test_probe")
@@ -66,6 +79,7 @@ class RosBench:
         self.probe.destroy_node()
         self.node.destroy_node()
         rclpy.shutdown()
+        self.sim.stop()
 
     def wait_until(self, cond, what: str, timeout: float = WAIT):
         deadline = time.monotonic() + timeout
@@ -118,10 +132,10 @@ def test_lifecycle_rig_state_and_commands(ros):
     assert ros.configure()
     assert node._state_machine.current_state[0] == State.PRIMARY_STATE_INACTIVE
     # Configured: the bus is up, nothing enabled, no state published by inactive lifecycle publishers.
-    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in node.sim.drives)
+    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in ros.sim.drives)
     assert ros.activate()
     assert node._state_machine.current_state[0] == State.PRIMARY_STATE_ACTIVE
-    assert all(d.state == cia402.OPERATION_ENABLED for d in node.sim.drives)
+    assert all(d.state == cia402.OPERATION_ENABLED for d in ros.sim.drives)
     ros.latest_state()
     ros.wait_until(lambda: ros.rig_states[-1].enabled and len(ros.rig_states[-1].drives) == 5, "enabled state")
     state = ros.rig_states[-1]
@@ -150,14 +164,14 @@ def test_lifecycle_rig_state_and_commands(ros):
     names = [s.name for s in ros.diags[-1].status]
     assert "vsm_driver: bus" in names and "vsm_driver: sensor_module" in names and len(names) == 7
     assert ros.transition(Transition.TRANSITION_DEACTIVATE)
-    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in node.sim.drives)
+    assert all(d.state == cia402.SWITCH_ON_DISABLED for d in ros.sim.drives)
     assert ros.transition(Transition.TRANSITION_CLEANUP)
     assert node.bus is None and node._state_machine.current_state[0] == State.PRIMARY_STATE_UNCONFIGURED
 
 
 def test_bad_command_through_ros_is_rejected_and_counted(ros):
     assert ros.configure() and ros.activate()
-    before = ros.node.sim.model.actuator_positions.copy()
+    before = ros.sim.model.actuator_positions.copy()
     ros.command([0.3, float("nan"), 0.3])
     ros.wait_until(lambda: ros.node._rejected >= 1, "rejection")
     assert "non-finite" in ros.node._last_reject
@@ -166,12 +180,12 @@ def test_bad_command_through_ros_is_rejected_and_counted(ros):
     ros.cmd.publish(stale)
     ros.wait_until(lambda: ros.node._rejected >= 2, "second rejection")
     assert "header.stamp not set" in ros.node._last_reject
-    assert np.max(np.abs(ros.node.sim.model.actuator_positions - before)) <= 1.5e-6
+    assert np.max(np.abs(ros.sim.model.actuator_positions - before)) <= 1.5e-6
 
 
 def test_fault_is_reported_everywhere_and_recover_service_clears_it(ros):
     assert ros.configure() and ros.activate()
-    faults = FaultInjector(ros.node.sim, seed=2)
+    faults = FaultInjector(ros.sim, seed=2)
     faults.drive_fault("load_leg_2", emcy_code=0x7121)            # motor blocked
     ros.wait_until(lambda: ros.rig_states and ros.rig_states[-1].bus_state == RigState.BUS_FAULT, "BUS_FAULT")
     state = ros.rig_states[-1]
@@ -209,12 +223,3 @@ def test_state_is_published_every_nth_cycle_at_the_configured_rate():
         assert steps.min() >= 9 and all(s % 10 in (0, 1, 9) for s in steps)
     finally:
         bench.close()
-
-
-@pytest.mark.parametrize("rate, period, every", [(50.0, 0.002, 10), (100.0, 0.002, 5), (100.0, 0.004, 3),
-                                                 (500.0, 0.002, 1), (2000.0, 0.002, 1), (2.0, 0.004, 125)])
-def test_publication_decimation_never_exceeds_the_requested_rate(rate, period, every):
-    from vsm_control.driver.node import cycles_per_publication
-
-    assert cycles_per_publication(rate, period) == every
-    assert 1.0 / (every * period) <= rate or every == 1

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vsm_control.canbus.network import RigBus
-from vsm_control.driver.cycle import DriverCycle, DriverFault
+from vsm_control.driver.bringup import bring_down, bring_up
+from vsm_control.driver.cycle import DriverFault
 
-from driver_harness import TEST_TIMING, _base_config, default_limits
+from support.driver_harness import TEST_TIMING, _base_config, default_limits
 
-SRC = Path(__file__).resolve().parents[2]          # ros2_ws/src
+SRC = Path(__file__).resolve().parents[2] / "ros2_ws" / "src"
 
 
 def _free_port() -> int:
@@ -48,15 +48,9 @@ def test_driver_over_the_remote_bridge_and_a_killed_rig(rig_process):
     proc, port = rig_process
     cfg = _base_config().with_overrides(interface="remote", channel=f"ws://127.0.0.1:{port}/", **TEST_TIMING)
     limits = default_limits()
-    bus = RigBus(cfg)
-    cycle = None
+    session = bring_up(cfg, limits)
+    cycle = session.cycle
     try:
-        bus.open()
-        bus.configure(limits.vsm_position_limits, limits.load_position_limits)
-        bus.start_nodes()
-        cycle = DriverCycle(bus, limits)
-        cycle.start()
-        cycle.enable()
         q0 = cycle.snapshot().measurement.actuator_positions.copy()
         target = q0 + np.array([0.001, 0.0, -0.001])
         deadline_cycles = 2000
@@ -72,6 +66,4 @@ def test_driver_over_the_remote_bridge_and_a_killed_rig(rig_process):
         with pytest.raises(DriverFault, match="cannot recover"):
             cycle.recover()
     finally:
-        if cycle is not None:
-            cycle.stop()
-        bus.close()
+        bring_down(session)

@@ -12,7 +12,7 @@ from vsm_control.canbus.devices import DeviceConfigurationError
 from vsm_control.driver.cycle import DriverFault
 from vsm_control.driver.safety import CommandRejected
 
-from driver_harness import rig_and_driver
+from support.driver_harness import rig_and_driver
 
 POSITION_TOL = 1.5e-6        # [m] one count (1 um) plus rounding
 

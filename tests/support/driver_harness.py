@@ -1,5 +1,6 @@
-"""Test harness: the driver (RigBus + DriverCycle) against vsm_sim's simulated rig on python-can's
-in-process virtual bus, each test on its own channel. Real frames, real canopen stack.
+"""Test harness: the driver (vsm_control.driver.bringup: RigBus + DriverCycle) against vsm_sim's
+simulated rig on python-can's in-process virtual bus, each test on its own channel. Real frames,
+real canopen stack.
 
 Synchronisation is by conditions with timeouts (`wait_until`, counted in driver cycles), never
 by fixed sleeps.
@@ -20,6 +21,7 @@ import numpy as np
 
 from vsm_control.canbus.config import BusConfig, load_bus_config
 from vsm_control.canbus.network import RigBus
+from vsm_control.driver.bringup import bring_down, bring_up
 from vsm_control.driver.cycle import DriverCycle
 from vsm_control.driver.safety import SafetyLimits, load_safety_limits
 from vsm_sim.devices import SimRig
@@ -118,22 +120,12 @@ def rig_and_driver(enable: bool = True, limits: SafetyLimits | None = None, mode
     model = QuasiStaticRig(limits.params, *_sim_velocity_limits()) if model is None else model
     rig = SimRig(cfg, model, bus=can.Bus(interface="virtual", channel=channel)).start()
     faults = FaultInjector(rig, seed=1)
-    bus = RigBus(cfg)
-    cycle = None
+    session = None
     try:
-        bus.open()
-        if configure:
-            bus.configure(limits.vsm_position_limits, limits.load_position_limits)
-        cycle = DriverCycle(bus, limits)
-        if start_cycle:
-            bus.start_nodes()            # activate: NMT operational, then the SYNC cycle
-            cycle.start()
-            if enable:
-                cycle.enable()
-        yield Harness(cfg, limits, rig, model, faults, bus, cycle)
+        session = bring_up(cfg, limits, configure=configure, start=start_cycle, enable=enable)
+        yield Harness(cfg, limits, rig, model, faults, session.bus, session.cycle)
     finally:
-        if cycle is not None:
-            cycle.stop()
-        bus.close()
+        if session is not None:
+            bring_down(session)
         faults.close()
         rig.stop()

@@ -11,7 +11,7 @@ import pytest
 from vsm_control.canbus import cia402
 from vsm_control.driver.cycle import DriverFault
 
-from driver_harness import rig_and_driver
+from support.driver_harness import rig_and_driver
 
 POSITION_TOL = 1.5e-6   # [m]
 

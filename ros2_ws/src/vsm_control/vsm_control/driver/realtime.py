@@ -1,0 +1,76 @@
+"""Real-time settings of the driver's cycle thread (config/can_bus.yaml `cycle`), applied from
+inside that thread when it starts. Each setting the OS refuses is logged with the reason and the
+thread runs on without it: the rig's safety never depends on them, only the timing does.
+
+  timer_slack_ns        prctl(PR_SET_TIMERSLACK): how late the kernel may wake the thread from a
+                        sleep to batch wake-ups (Linux default 50 us)
+  sched_fifo_priority   SCHED_FIFO at this priority (0: leave the default policy); needs CAP_SYS_NICE
+  cpu_affinity          pin the thread to these CPUs (empty: leave as inherited)
+  gil_switch_interval   sys.setswitchinterval while the cycle runs (Python's 5 ms default would let
+                        another thread keep the GIL for most of a 2 ms period); restored at the end
+  gc_freeze             gc.freeze(): the long-lived objects (object dictionaries, ...) leave the GC's scans
+"""
+from __future__ import annotations
+
+import ctypes
+import gc
+import logging
+import os
+import sys
+from dataclasses import dataclass, field
+
+from vsm_control.canbus.config import BusConfig
+
+logger = logging.getLogger(__name__)
+
+PR_SET_TIMERSLACK = 29          # linux/prctl.h
+
+
+@dataclass
+class ThreadSettings:
+    """What was applied to the calling thread, what was refused (with why), and what to restore."""
+
+    applied: list[str] = field(default_factory=list)
+    refused: list[str] = field(default_factory=list)
+    previous_switch_interval: float | None = None
+
+
+def apply_cycle_thread_settings(cfg: BusConfig, switch_interval: float) -> ThreadSettings:
+    """Apply cfg's real-time settings to the calling thread and the GIL switch interval [s]."""
+    out = ThreadSettings()
+
+    def refused(what: str, exc: BaseException) -> None:
+        out.refused.append(f"{what}: {type(exc).__name__}: {exc}")
+        logger.warning("cycle thread runs without %s (%s: %s)", what, type(exc).__name__, exc)
+
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        if libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(cfg.timer_slack_ns), 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+        out.applied.append(f"timer slack {cfg.timer_slack_ns} ns")
+    except (OSError, AttributeError) as exc:
+        refused(f"timer slack {cfg.timer_slack_ns} ns", exc)
+    if cfg.sched_fifo_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.sched_fifo_priority))
+            out.applied.append(f"SCHED_FIFO priority {cfg.sched_fifo_priority}")
+        except (OSError, AttributeError) as exc:
+            refused(f"SCHED_FIFO priority {cfg.sched_fifo_priority}", exc)
+    if cfg.cpu_affinity:
+        try:
+            os.sched_setaffinity(0, cfg.cpu_affinity)      # 0: the calling thread
+            out.applied.append(f"CPU affinity {list(cfg.cpu_affinity)}")
+        except (OSError, AttributeError, ValueError) as exc:
+            refused(f"CPU affinity {list(cfg.cpu_affinity)}", exc)
+    out.previous_switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(switch_interval)
+    if cfg.gc_freeze:
+        gc.freeze()
+        out.applied.append("gc frozen")
+    return out
+
+
+def restore(settings: ThreadSettings) -> None:
+    """Undo the process-wide part (the GIL switch interval) when the cycle thread ends."""
+    if settings.previous_switch_interval is not None:
+        sys.setswitchinterval(settings.previous_switch_interval)
