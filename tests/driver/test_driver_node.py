@@ -180,7 +180,25 @@ def test_bad_command_through_ros_is_rejected_and_counted(ros):
     ros.cmd.publish(stale)
     ros.wait_until(lambda: ros.node._rejected >= 2, "second rejection")
     assert "header.stamp not set" in ros.node._last_reject
+    assert "`ros2 topic pub`, write `header: auto`" in ros.node._last_reject
+    unstamped = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[10.0, 10.0])   # the same rule
+    ros.load.publish(unstamped)
+    ros.wait_until(lambda: ros.node._rejected >= 3, "third rejection")
+    assert ros.node._last_reject.startswith("LoadCommand rejected: header.stamp not set")
+    assert "header: auto" in ros.node._last_reject
     assert np.max(np.abs(ros.sim.model.actuator_positions - before)) <= 1.5e-6
+    assert all(d.mode == cia402.MODE_CSP for d in ros.sim.load_drives)
+
+
+def test_load_command_log_line_has_plain_floats(ros, capfd):
+    assert ros.configure() and ros.activate()
+    msg = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[60.0, -40.0])
+    msg.header.stamp = ros.probe.get_clock().now().to_msg()
+    ros.load.publish(msg)
+    logged = []
+    ros.wait_until(lambda: logged.append(capfd.readouterr().err) or "load unit:" in "".join(logged), "load unit log")
+    line = next(s for s in "".join(logged).splitlines() if "load unit:" in s)
+    assert line.endswith("load unit: force [60.0, -40.0]"), line
 
 
 def test_fault_is_reported_everywhere_and_recover_service_clears_it(ros):

@@ -379,7 +379,9 @@ def _autostart(node: DriverNode) -> int:
                                 (Transition.TRANSITION_ACTIVATE, "activate")):
         ok, reason = lifecycle_guard.trigger(node, transition_id)
         if not ok:
-            node.get_logger().error(f"autostart: {name} failed ({node.last_failure or reason}); exiting with status 1")
+            # The failed transition has logged its cause (interface, channel, error) just before.
+            why = "" if node.last_failure else f" ({reason})"
+            node.get_logger().error(f"autostart: {name} failed{why}; exiting with status 1")
             return 1
     return 0
 
