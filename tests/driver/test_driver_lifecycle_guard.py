@@ -7,10 +7,9 @@ against vsm_sim's rig process (python-can-remote bridge on 127.0.0.1)."""
 from __future__ import annotations
 
 import pytest
-import rclpy
 from lifecycle_msgs.msg import Transition
 
-from support.driver_process import STARTUP_TIMEOUT, DriverProbe, DriverProcess, RigProcess
+from support.driver_process import STARTUP_TIMEOUT, DriverProbe, DriverProcess
 from vsm_control import topics
 from vsm_interfaces.msg import RigState
 
@@ -29,68 +28,47 @@ LABELS = ["configure", "cleanup", "activate", "deactivate", "shutdown", "create"
           "transition_success", "transition_failure", "transition_error", "on_configure_success", "bogus"]
 
 
-@pytest.fixture(scope="module")
-def ros():
-    rclpy.init()
-    probe = DriverProbe("lifecycle_guard_probe")
-    probe.rig_states = []
-    probe.create_subscription(RigState, topics.RIG_STATE, probe.rig_states.append, topics.MONITOR_QOS)
-    try:
-        yield probe
-    finally:
-        probe.destroy_node()
-        rclpy.shutdown()
-
-
-@pytest.fixture(scope="module")
-def rig(tmp_path_factory):
-    rig = RigProcess(tmp_path_factory.mktemp("guard_rig"))
-    try:
-        yield rig
-    finally:
-        rig.stop()
-
-
-def _refused_everywhere_else(ros: DriverProbe, driver: DriverProcess, state: str) -> None:
+def _refused_everywhere_else(probe: DriverProbe, driver: DriverProcess, state: str) -> None:
     """Every id and label not available in `state` is refused and leaves the node in `state`."""
     available = AVAILABLE[state]
     for transition_id in range(256):
         if transition_id in available:
             continue
-        assert not ros.transition(transition_id), f"transition id {transition_id} accepted in {state}"
+        assert not probe.transition(transition_id), f"transition id {transition_id} accepted in {state}"
     for label in LABELS:
         if label in available.values():
             continue
-        assert not ros.transition(label=label), f"label {label!r} accepted in {state}"
-    assert ros.state() == state
+        assert not probe.transition(label=label), f"label {label!r} accepted in {state}"
+    assert probe.state() == state
     assert driver.alive(), driver.text()[-3000:]
 
 
-def _enabled(ros: DriverProbe, enabled: bool) -> None:
-    start = len(ros.rig_states)
-    ros.wait(lambda: len(ros.rig_states) > start and ros.rig_states[-1].enabled == enabled, STARTUP_TIMEOUT,
-             f"RigState.enabled {enabled}")
+def _enabled(probe: DriverProbe, rig_states: list, enabled: bool) -> None:
+    start = len(rig_states)
+    probe.wait(lambda: len(rig_states) > start and rig_states[-1].enabled == enabled, STARTUP_TIMEOUT,
+               f"RigState.enabled {enabled}")
 
 
-def test_every_transition_in_every_state_answers_and_the_driver_survives(ros, rig, tmp_path):
-    driver = DriverProcess(tmp_path / "driver.log", rig.channel)
+def test_every_transition_in_every_state_answers_and_the_driver_survives(probe, sim_rig_process, tmp_path):
+    rig_states = probe.collect(RigState, topics.RIG_STATE)
+    driver = DriverProcess(tmp_path / "driver.log", sim_rig_process.channel)
     try:
-        assert ros.state() == "unconfigured"
-        _refused_everywhere_else(ros, driver, "unconfigured")
-        assert ros.transition(T.TRANSITION_CONFIGURE) and ros.state() == "inactive"
-        _refused_everywhere_else(ros, driver, "inactive")
-        assert ros.transition(T.TRANSITION_CLEANUP) and ros.state() == "unconfigured"
-        assert ros.transition(label="configure") and ros.state() == "inactive"
-        assert ros.transition(T.TRANSITION_ACTIVATE) and ros.state() == "active"
-        _enabled(ros, True)
-        _refused_everywhere_else(ros, driver, "active")
-        assert ros.transition(label="deactivate") and ros.state() == "inactive"
-        assert ros.transition(label="activate") and ros.state() == "active"
-        _enabled(ros, True)
-        assert ros.transition(T.TRANSITION_DEACTIVATE) and ros.state() == "inactive"
-        assert ros.transition(T.TRANSITION_ACTIVATE) and ros.state() == "active"
-        assert ros.transition(T.TRANSITION_ACTIVE_SHUTDOWN) and ros.state() == "finalized"
-        _refused_everywhere_else(ros, driver, "finalized")
+        assert probe.state() == "unconfigured"
+        _refused_everywhere_else(probe, driver, "unconfigured")
+        assert probe.transition(T.TRANSITION_CONFIGURE) and probe.state() == "inactive"
+        _refused_everywhere_else(probe, driver, "inactive")
+        assert probe.transition(T.TRANSITION_CLEANUP) and probe.state() == "unconfigured"
+        assert probe.transition(label="configure") and probe.state() == "inactive"
+        assert probe.transition(T.TRANSITION_ACTIVATE) and probe.state() == "active"
+        _enabled(probe, rig_states, True)
+        _refused_everywhere_else(probe, driver, "active")
+        assert probe.transition(label="deactivate") and probe.state() == "inactive"
+        assert probe.transition(label="activate") and probe.state() == "active"
+        _enabled(probe, rig_states, True)
+        assert probe.transition(T.TRANSITION_DEACTIVATE) and probe.state() == "inactive"
+        assert probe.transition(T.TRANSITION_ACTIVATE) and probe.state() == "active"
+        assert probe.transition(T.TRANSITION_ACTIVE_SHUTDOWN) and probe.state() == "finalized"
+        _refused_everywhere_else(probe, driver, "finalized")
         log = driver.text()
         assert "change_state refused: transition 3 (activate) is not available in state 'active'" in log
         assert "drives quick-stopped and disabled" in log
@@ -101,14 +79,14 @@ def test_every_transition_in_every_state_answers_and_the_driver_survives(ros, ri
 
 @pytest.mark.parametrize("configure, shutdown", [(False, T.TRANSITION_UNCONFIGURED_SHUTDOWN),
                                                  (True, T.TRANSITION_INACTIVE_SHUTDOWN)])
-def test_shutdown_from_unconfigured_and_inactive(ros, rig, tmp_path, configure, shutdown):
-    driver = DriverProcess(tmp_path / "driver.log", rig.channel)
+def test_shutdown_from_unconfigured_and_inactive(probe, sim_rig_process, tmp_path, configure, shutdown):
+    driver = DriverProcess(tmp_path / "driver.log", sim_rig_process.channel)
     try:
-        assert ros.state() == "unconfigured"
+        assert probe.state() == "unconfigured"
         if configure:
-            assert ros.transition(label="configure") and ros.state() == "inactive"
-        assert not ros.transition(T.TRANSITION_ACTIVE_SHUTDOWN)          # the active state's shutdown
-        assert ros.transition(shutdown) and ros.state() == "finalized"
+            assert probe.transition(label="configure") and probe.state() == "inactive"
+        assert not probe.transition(T.TRANSITION_ACTIVE_SHUTDOWN)          # the active state's shutdown
+        assert probe.transition(shutdown) and probe.state() == "finalized"
         assert driver.alive()
     finally:
         assert driver.stop() == 0, driver.text()[-3000:]

@@ -1,4 +1,4 @@
-"""The driver as a ROS user starts it (its own process, `--ros-args`), against vsm_sim's rig process:
+"""The driver as a ROS user starts it (its own process, `--probe-args`), against vsm_sim's rig process:
   * SIGINT and SIGTERM stop it cleanly: the drives quick-stopped and disabled, their states
     logged, exit status 0, and every log line reaches /rosout (no "publisher's context is invalid");
   * autostart on a bus that is not there: one error line naming interface, channel and cause,
@@ -11,12 +11,11 @@ from __future__ import annotations
 import signal
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import JointState
 
-from support.driver_process import STARTUP_TIMEOUT, DriverProbe, DriverProcess, RigProcess, free_port
+from support.driver_process import STARTUP_TIMEOUT, DriverProcess, free_port
 from vsm_control import topics
 from vsm_interfaces.msg import RigState
 
@@ -26,38 +25,12 @@ DRIVES = ["vsm_leg_1", "vsm_leg_2", "vsm_leg_3", "load_leg_1", "load_leg_2"]
 ROSOUT_FAILURE = "Failed to publish log message to rosout"
 
 
-@pytest.fixture(scope="module")
-def ros():
-    rclpy.init()
-    probe = DriverProbe("driver_process_probe")
-    try:
-        yield probe
-    finally:
-        probe.destroy_node()
-        rclpy.shutdown()
-
-
-@pytest.fixture(scope="module")
-def rig(tmp_path_factory):
-    rig = RigProcess(tmp_path_factory.mktemp("process_rig"))
-    try:
-        yield rig
-    finally:
-        rig.stop()
-
-
-def _collect(ros: DriverProbe, msg_type, topic: str) -> list:
-    received = []
-    ros.create_subscription(msg_type, topic, received.append, topics.MONITOR_QOS)
-    return received
-
-
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_stops_the_drives_and_logs_their_state(ros, rig, tmp_path, sig):
-    states = _collect(ros, RigState, topics.RIG_STATE)
-    driver = DriverProcess(tmp_path / "driver.log", rig.channel, "-p", "autostart:=true")
+def test_a_signal_stops_the_drives_and_logs_their_state(probe, sim_rig_process, tmp_path, sig):
+    states = probe.collect(RigState, topics.RIG_STATE)
+    driver = DriverProcess(tmp_path / "driver.log", sim_rig_process.channel, "-p", "autostart:=true")
     try:
-        ros.wait(lambda: states and states[-1].enabled, STARTUP_TIMEOUT, "the drives enabled")
+        probe.wait(lambda: states and states[-1].enabled, STARTUP_TIMEOUT, "the drives enabled")
     finally:
         code = driver.stop(sig)
     log = driver.text()
@@ -71,7 +44,7 @@ def test_a_signal_stops_the_drives_and_logs_their_state(ros, rig, tmp_path, sig)
 
 
 @pytest.mark.parametrize("interface, channel", [("remote", None), ("socketcan", "can0")])
-def test_autostart_without_a_bus_fails_in_one_line_and_exits_1(rig, tmp_path, interface, channel):
+def test_autostart_without_a_bus_fails_in_one_line_and_exits_1(sim_rig_process, tmp_path, interface, channel):
     channel = channel or f"ws://127.0.0.1:{free_port()}/"          # nothing listens there
     driver = DriverProcess(tmp_path / "driver.log", channel, "-p", f"interface:={interface}",
                            "-p", "autostart:=true")
@@ -85,25 +58,26 @@ def test_autostart_without_a_bus_fails_in_one_line_and_exits_1(rig, tmp_path, in
     assert "activate failed" not in log and ROSOUT_FAILURE not in log
 
 
-def test_a_namespace_moves_every_topic_and_the_parameter_file_is_read(ros, rig, tmp_path):
-    rig_states = _collect(ros, RigState, "/rig1/" + topics.RIG_STATE)
-    joints = _collect(ros, JointState, "/rig1/" + topics.JOINT_STATES)
-    diagnostics = _collect(ros, DiagnosticArray, topics.DIAGNOSTICS)
-    driver = DriverProcess(tmp_path / "driver.log", rig.channel, "-r", "__ns:=/rig1", "-p", "autostart:=true")
+def test_a_namespace_moves_every_topic_and_the_parameter_file_is_read(probe, sim_rig_process, tmp_path):
+    rig_states = probe.collect(RigState, "/rig1/" + topics.RIG_STATE)
+    joints = probe.collect(JointState, "/rig1/" + topics.JOINT_STATES)
+    diagnostics = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    driver = DriverProcess(tmp_path / "driver.log", sim_rig_process.channel, "-r", "__ns:=/rig1",
+                           "-p", "autostart:=true")
     try:
-        ros.wait(lambda: rig_states and rig_states[-1].enabled and joints and diagnostics, STARTUP_TIMEOUT,
+        probe.wait(lambda: rig_states and rig_states[-1].enabled and joints and diagnostics, STARTUP_TIMEOUT,
                  "RigState, joint_states and /diagnostics of the namespaced driver")
-        published = {name for name, _ in ros.get_publisher_names_and_types_by_node("vsm_driver", "/rig1")}
-        subscribed = {name for name, _ in ros.get_subscriber_names_and_types_by_node("vsm_driver", "/rig1")}
-        services = {name for name, _ in ros.get_service_names_and_types_by_node("vsm_driver", "/rig1")}
+        published = {name for name, _ in probe.get_publisher_names_and_types_by_node("vsm_driver", "/rig1")}
+        subscribed = {name for name, _ in probe.get_subscriber_names_and_types_by_node("vsm_driver", "/rig1")}
+        services = {name for name, _ in probe.get_service_names_and_types_by_node("vsm_driver", "/rig1")}
         assert {"/rig1/vsm/rig_state", "/rig1/joint_states", "/diagnostics"} <= published
         assert not {"/vsm/rig_state", "/joint_states"} & published
         assert {"/rig1/vsm/actuator_command", "/rig1/vsm/load_command"} <= subscribed
         assert {"/rig1/vsm/recover", "/rig1/vsm_driver/change_state", "/rig1/vsm_driver/get_state"} <= services
-        # config/ros/driver_sim.yaml (keyed /**) is in force for /rig1/vsm_driver:
-        client = ros.create_client(GetParameters, "/rig1/vsm_driver/get_parameters")
+        # config/probe/driver_sim.yaml (keyed /**) is in force for /rig1/vsm_driver:
+        client = probe.create_client(GetParameters, "/rig1/vsm_driver/get_parameters")
         names = ["cycle_period", "feedback_missed_cycles", "heartbeat_timeout", "interface"]
-        values = ros._call(client, GetParameters.Request(names=names)).values
+        values = probe._call(client, GetParameters.Request(names=names)).values
         assert values[0].double_value == pytest.approx(0.004)
         assert values[1].integer_value == 100
         assert values[2].double_value == pytest.approx(0.5)

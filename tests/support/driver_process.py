@@ -20,6 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from support.ros_process import python_module, start_process, stop_process, wait_for
+from vsm_control import topics
 from vsm_control.config import config_path
 
 STARTUP_TIMEOUT = 40.0       # [s] process start + DDS discovery + CANopen configure on a busy host
@@ -86,6 +87,12 @@ class DriverProbe(Node):
         self.get = self.create_client(GetState, f"{driver}/get_state")
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
+
+    def collect(self, msg_type, topic: str) -> list:
+        """Every message on `topic` from now on (appended as they arrive while spinning)."""
+        received = []
+        self.create_subscription(msg_type, topic, received.append, topics.MONITOR_QOS)
+        return received
 
     def spin(self, timeout: float = 0.01) -> None:
         self._executor.spin_once(timeout_sec=timeout)
