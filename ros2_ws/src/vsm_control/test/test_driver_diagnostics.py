@@ -11,7 +11,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from vsm_control.canbus import cia402
 from vsm_control.canbus.busload import compute_bus_load
 from vsm_control.canbus.config import load_bus_config
-from vsm_control.driver.cycle import CycleSnapshot, DriveStatus
+from vsm_control.driver.snapshot import CycleSnapshot, DriveStatus
 from vsm_control.driver.diagnostics import build_diagnostics
 from vsm_control.driver.messages import WARN_COMPLETE_FRACTION, bus_state
 from vsm_control.driver.safety import Measurement, load_safety_limits

@@ -25,7 +25,6 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -39,8 +38,9 @@ from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fau
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
 from .ramps import ramp_load, ramp_vsm
 from .realtime import apply_cycle_thread_settings, restore
-from .safety import (CommandRejected, FeedbackMonitor, LoadTarget, Measurement, SafetyLimits, SpringEstimate,
+from .safety import (CommandRejected, FeedbackMonitor, LoadTarget, Measurement, SafetyLimits,
                      validate_actuator_command, validate_load_command)
+from .snapshot import CycleSnapshot, DriveStatus
 from .states import DRIVE_FAULTED, DRIVE_OFF, SUPERVISED, DriverFault, DriverState, Event, drive_target, transition
 from .timing import DeadlineWaiter, WakeMarginPolicy
 
@@ -50,50 +50,7 @@ S = DriverState
 MODE_RESEND_CYCLES = 10         # event PDO for a mode change repeated until the drive confirms it
 REACTION_PENDING = "fault reaction still in progress"
 
-__all__ = ["CycleSnapshot", "DriveStatus", "DriverCycle", "DriverFault", "DriverState"]
-
-
-@dataclass(frozen=True)
-class DriveStatus:
-    name: str
-    node_id: int
-    state: str
-    statusword: int
-    last_emcy_code: int
-    position: float              # [m]
-    velocity: float              # [m/s]
-    target: float                # [m] or [N] in force mode
-    heartbeat_age: float         # [s]
-    mode: int
-
-
-@dataclass(frozen=True)
-class CycleSnapshot:
-    """What the ROS side publishes; built on request from the cycle's latest values."""
-
-    stamp: float                          # monotonic time of the cycle
-    cycle_counter: int
-    state: DriverState
-    fault_reason: str
-    enabled: bool
-    holding: bool
-    measurement: Measurement | None
-    spring: SpringEstimate | None
-    actuator_velocities: np.ndarray
-    drives: tuple[DriveStatus, ...]
-    load_mode: str
-    complete_fraction: float
-    incomplete_cycles: int
-    cycles: int
-    overruns: int
-    sensor_age: float                     # [s] age of the oldest measuring-module TPDO
-    heartbeat_ages: dict[str, float]
-    emcy: dict[str, str]
-    error_frames_recent: int
-    error_frames_total: int
-    send_errors: int
-    bus_load: float
-    warnings: tuple[str, ...] = ()
+__all__ = ["CycleSnapshot", "DriveStatus", "DriverCycle", "DriverFault", "DriverState"]   # re-exported for callers
 
 
 class DriverCycle:

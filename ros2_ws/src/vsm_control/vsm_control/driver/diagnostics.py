@@ -13,7 +13,7 @@ from vsm_control.canbus import cia402
 from vsm_control.canbus.busload import BusLoad
 from vsm_control.canbus.config import BusConfig
 
-from .cycle import CycleSnapshot
+from .snapshot import CycleSnapshot
 from .messages import bus_warnings
 from .safety import SafetyLimits
 from .states import DRIVE_FAULTED, DriverState

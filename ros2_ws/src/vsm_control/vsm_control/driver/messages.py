@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 from vsm_control.canbus import cia402
 from vsm_interfaces.msg import DriveState, RigState
 
-from .cycle import CycleSnapshot
+from .snapshot import CycleSnapshot
 from .states import DriverState
 
 JOINT_NAMES = ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]     # urdf/vsm_rig.urdf
