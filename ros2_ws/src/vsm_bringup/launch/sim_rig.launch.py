@@ -53,7 +53,7 @@ def generate_launch_description():
              "--sensor-noise", "--ros"],
         output="screen", emulate_tty=True)
     driver = ls.driver_node({"interface": "remote", "channel": ["ws://127.0.0.1:", port, "/"],
-                             "cycle_period": BRIDGE_CYCLE_PERIOD, "simulate": False})
+                             "cycle_period": BRIDGE_CYCLE_PERIOD})
     controller = ls.controller_node()
 
     def configure_when_ready(event):

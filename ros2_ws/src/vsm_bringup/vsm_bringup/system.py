@@ -113,7 +113,7 @@ def remote_rig_driver_process(log_dir: Path, port: int) -> ManagedProcess:
     """The driver on the rig process's bridge (interface=remote: the code path of socketcan on the
     rig, only the interface differs), at BRIDGE_CYCLE_PERIOD."""
     return driver_process(log_dir, "driver_sim.yaml", [
-        "-p", "simulate:=false", "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
+        "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
         "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
 
 
@@ -122,7 +122,7 @@ def rig_with_driver_process(log_dir: Path, extra: list[str] = ()) -> ManagedProc
     in-process virtual bus at config/can_bus.yaml's cycle (vsm_bringup.rig_with_driver)."""
     return ManagedProcess("driver", [executable("vsm_bringup", "rig_with_driver"), "--model", "dynamic",
                                      "--sensor-noise", "--ros-args", "--params-file", ros_params_file("driver_sim.yaml"),
-                                     "-p", "simulate:=false", *extra], log_dir / "driver.log")
+                                     "-p", "cycle_period:=0.0", *extra], log_dir / "driver.log")  # 0: can_bus.yaml's
 
 
 def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = ()) -> ManagedProcess:
