@@ -3,7 +3,7 @@
 
   rig     `python -m vsm_sim.rig --serve 127.0.0.1:PORT` (quasi-static model): the simulated
           CANopen devices behind a python-can-remote websocket bridge on loopback
-  driver  `python -m vsm_control.driver.node --ros-args --params-file config/ros/driver_sim.yaml
+  driver  `python -m vsm_control.driver.node --ros-args --params-file vsm_bringup/config/driver_sim.yaml
           -p channel:=ws://127.0.0.1:PORT/ ...` (the `driver` executable's main)
   DriverProbe  the test's ROS participant: lifecycle services of the driver, waits on topics
 Every wait is on a condition with a deadline, never a fixed sleep.
@@ -54,11 +54,11 @@ class RigProcess:
 
 
 class DriverProcess:
-    """`vsm_control driver` with config/ros/driver_sim.yaml on `channel` plus `ros_args`."""
+    """`vsm_control driver` with vsm_bringup's driver_sim.yaml on `channel` plus `ros_args`."""
 
     def __init__(self, log: Path, channel: str, *ros_args: str, params_file: str | None = None):
         self.log = log
-        params_file = params_file or str(config_path("ros/driver_sim.yaml"))
+        params_file = params_file or str(config_path("driver_sim.yaml", package="vsm_bringup"))
         self.proc = start_process(python_module("vsm_control.driver.node", "--ros-args", "--params-file", params_file,
                                                 "-p", f"channel:={channel}", *ros_args), log)
 

@@ -86,7 +86,7 @@ def config_dir(package: str = DEFAULT_PACKAGE, marker: str = "rig.yaml") -> Path
 
 
 def config_path(name: str, package: str = DEFAULT_PACKAGE) -> Path:
-    """Path of config file `name` (e.g. 'rig.yaml', 'ros/controller.yaml'): the overlay
+    """Path of config file `name` (e.g. 'rig.yaml', 'eds/vsm_cia402_drive.eds'): the overlay
     ``$VSM_CONFIG_DIR`` first, then the package's installed or source config/. FileNotFoundError
     names every place looked in."""
     places = []
