@@ -91,8 +91,8 @@ def _clean(value):
 def _params_block(params) -> dict:
     d = params.to_dict()
     return {"base_points": d["base_points"], "platform_points": d["platform_points"], "u": d["u"],
-            "convention": d["convention"], "spring": d["spring"], "limits": d["limits"],
-            "load_unit": d["load_unit"], "source": d["source"]}
+            "convention": d["convention"], "spring": d["spring"], "springs": d["springs"], "limits": d["limits"],
+            "load_unit": d["load_unit"], "calibration": d["calibration"], "source": d["source"]}
 
 
 UNITS = {"pose": "rad", "external_torque": "Nm", "actuator_lengths": "m", "spring_deflections": "m",

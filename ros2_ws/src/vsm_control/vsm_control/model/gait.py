@@ -159,7 +159,7 @@ def _mode_kwargs(params: VSMParams, mode_cfg: dict) -> dict:
             kw[key] = float(mode_cfg[key])
     if "spring_stroke_fraction" in mode_cfg:
         frac = [float(v) for v in mode_cfg["spring_stroke_fraction"]]
-        kw["spring_stroke_limits"] = [f * params.spring.d0 for f in frac]
+        kw["spring_stroke_limits"] = [f * sp.d0 for f, sp in zip(frac, params.springs)]  # per leg's d0
     return kw
 
 
@@ -272,9 +272,11 @@ def rig_torque_scale(params: VSMParams, profile: StanceProfile, n_points: int | 
 
 
 def study_params(params: VSMParams, profile: StanceProfile) -> VSMParams:
-    """Rig parameters with the gait study's spring stroke d0 (zero dead volume)."""
+    """Rig parameters with the gait study's spring stroke d0 in every leg (zero dead volume)."""
     d0 = profile.study.get("d0")
-    return params if d0 is None or float(d0) == params.spring.d0 else params.with_spring_stroke(float(d0))
+    if d0 is None or all(float(d0) == sp.d0 and sp.is_symmetric for sp in params.springs):
+        return params
+    return params.with_spring_stroke(float(d0))
 
 
 def run_study(params: VSMParams, profile: StanceProfile, *, n_points: int | None = None, rig_scaled: bool = True,
@@ -376,8 +378,9 @@ def write_study(study: dict, profile: StanceProfile, out_dir) -> dict:
                 axes[0, col].plot(x, qa[:, i], label=f"q_a{i + 1}")
                 axes[1, col].plot(x, qf[:, i] * 1e3, label=f"q_f{i + 1}")
                 axes[2, col].plot(x, tau[:, i], label=f"tau{i + 1}")
-            axes[1, col].axhline(1e3 * study["params"].spring.d0, color="k", lw=0.5)
-            axes[1, col].axhline(-1e3 * study["params"].spring.d0, color="k", lw=0.5)
+            d0_max = max(sp.d0 for sp in study["params"].springs)
+            axes[1, col].axhline(1e3 * d0_max, color="k", lw=0.5)
+            axes[1, col].axhline(-1e3 * d0_max, color="k", lw=0.5)
             axes[2, col].axhline(study["params"].limits.max_leg_force, color="r", lw=0.5, ls="--")
             axes[2, col].axhline(-study["params"].limits.max_leg_force, color="r", lw=0.5, ls="--")
             axes[3, col].plot(x, k[:, 0, 0], label="k_bb (pitch)")
@@ -392,7 +395,8 @@ def write_study(study: dict, profile: StanceProfile, out_dir) -> dict:
             for r in range(4):
                 axes[r, col].grid(True, alpha=0.3)
                 axes[r, col].legend(fontsize=7)
-        fig.suptitle(f"Gait study, {cond} conditions (d0 = {study['params'].spring.d0:g} m); red: 500 N rig limit",
+        d0s = sorted({sp.d0 for sp in study["params"].springs})
+        fig.suptitle(f"Gait study, {cond} conditions (d0 = {'/'.join(f'{v:g}' for v in d0s)} m); red: 500 N rig limit",
                      fontsize=10)
         fig.subplots_adjust(left=0.08, right=0.97, bottom=0.08, top=0.9, wspace=0.3, hspace=0.35)
         fig.savefig(out / f"gait_{cond}.png", dpi=90)

@@ -24,6 +24,10 @@ import numpy as np
 
 from .params import LoadUnitParams
 
+#: Pose axes: x = [beta, gamma]; the index of an axis in pose, J† columns, K rows/columns.
+PITCH = 0
+ROLL = 1
+
 # --------------------------------------------------------------------------------------------
 # scalar core (plain floats: numpy overhead dominates 3x3 work)
 # --------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Pneumatic spring of each VSM leg: the closed double-acting cylinder of thesis 3.4.
+"""Pneumatic spring of a VSM leg: the closed double-acting cylinder of thesis 3.4.
 
 Force law (eq. 3.16, isentropic eq. 3.15), q = q_f spring deflection [m], q > 0 = extended:
 
@@ -10,27 +10,134 @@ Sign (eq. 3.17): positive F = the leg pushes; the force is restoring, so an exte
 gives a negative (pulling) force and the rate dF/dq is negative everywhere. The model is valid
 for -d_a < q < d_b; every public function raises ValueError outside it or on NaN.
 
-All public functions take a :class:`~vsm_control.model.params.SpringParams` and a float or an
-array (e.g. the three legs) and return the same shape. :class:`SpringLaw` is the scalar fast path
-(plain floats, math module) the solvers use.
+Each leg has its own spring (``VSMParams.springs``, rig.yaml ``spring.legs``). The vectorised
+functions take a :class:`SpringParams` and a float or an array and return the same shape.
+:class:`SpringLaw` (``SpringParams.law``) is the scalar fast path (plain floats, math module) the
+solvers use; :meth:`SpringLaw.leg_state` is the one Newton pass of the inverse law they all share.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .params import Limits, SpringParams
+from vsm_control.config import ConfigError, number as _float
 
 _NEWTON_MAX_ITER = 60
+# leg_state: Taylor predictor for force moves below this fraction of the chamber gap
+PREDICT_GAP = 0.02
+# leg_state: Newton acceptance |step| <= this fraction of the gap (remaining error ~1e-12 of it)
+LEG_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class SpringParams:
+    """Double-acting closed pneumatic spring (eq. 3.16; eq. 3.17 when symmetric).
+
+    kappa [-], area A [m^2], p0_a / p0_b filling pressures at q_f = 0 [Pa], V0_a / V0_b chamber
+    volumes at q_f = 0 [m^3], d0 rated half stroke [m] (end stops at q_f = +-d0). Chamber a pushes
+    the leg apart, chamber b pulls it together; q_f > 0 = spring extended. ``where`` names the
+    YAML section in error messages (e.g. 'spring.legs[1]'). Equal fields = equal springs.
+    """
+
+    kappa: float
+    area: float
+    p0_a: float
+    p0_b: float
+    V0_a: float
+    V0_b: float
+    d0: float
+
+    def __post_init__(self) -> None:
+        self.check("spring")
+
+    def check(self, where: str) -> None:
+        """Validate; ConfigError messages start with `where` (the YAML section)."""
+        k = _float(self.kappa, f"{where}.kappa")
+        if not k > 1.0:
+            raise ConfigError(f"{where}.kappa: must be > 1 (isentropic exponent), got {self.kappa!r}")
+        _float(self.area, f"{where}.area", positive=True)
+        _float(self.p0_a, f"{where}.chamber_a.p0", positive=True)
+        _float(self.p0_b, f"{where}.chamber_b.p0", positive=True)
+        _float(self.V0_a, f"{where}.chamber_a.V0", positive=True)
+        _float(self.V0_b, f"{where}.chamber_b.V0", positive=True)
+        _float(self.d0, f"{where}.d0", positive=True)
+        tol = 1e-12 * self.d0
+        for side, length in (("a", self.d_a), ("b", self.d_b)):
+            if length < self.d0 - tol:
+                raise ConfigError(f"{where}.chamber_{side}.V0: chamber length V0/area = {length:.6g} m is shorter "
+                                  f"than d0 = {self.d0:.6g} m")
+
+    @property
+    def d_a(self) -> float:
+        """Length of chamber a at q_f = 0, V0_a / A [m]."""
+        return self.V0_a / self.area
+
+    @property
+    def d_b(self) -> float:
+        """Length of chamber b at q_f = 0, V0_b / A [m]."""
+        return self.V0_b / self.area
+
+    @property
+    def c_a(self) -> float:
+        """Pneumatic constant of chamber a, A p0_a d_a^kappa [N m^kappa]."""
+        return self.area * self.p0_a * self.d_a ** self.kappa
+
+    @property
+    def c_b(self) -> float:
+        """Pneumatic constant of chamber b, A p0_b d_b^kappa [N m^kappa]."""
+        return self.area * self.p0_b * self.d_b ** self.kappa
+
+    @property
+    def is_symmetric(self) -> bool:
+        """True when eq. 3.16 reduces to eq. 3.17 (equal p0, V0 = A d0 on both sides)."""
+        rel = 1e-12
+        return (abs(self.p0_a - self.p0_b) <= rel * self.p0_a
+                and abs(self.d_a - self.d0) <= rel * self.d0
+                and abs(self.d_b - self.d0) <= rel * self.d0)
+
+    @property
+    def p0(self) -> float:
+        """Filling pressure of the symmetric spring [Pa] (mean of both chambers otherwise)."""
+        return self.p0_a if self.is_symmetric else 0.5 * (self.p0_a + self.p0_b)
+
+    @property
+    def c0(self) -> float:
+        """Pneumatic constant c0 = p0 A d0^kappa of eq. 3.17 [N m^kappa] (symmetric spring only)."""
+        if not self.is_symmetric:
+            raise ValueError("c0 is defined for the symmetric spring of eq. 3.17 only; use c_a / c_b")
+        return self.area * self.p0_a * self.d0 ** self.kappa
+
+    @cached_property
+    def law(self) -> "SpringLaw":
+        """Scalar fast evaluator of this spring law."""
+        return SpringLaw(self)
+
+    def to_dict(self) -> dict:
+        out = {"kappa": self.kappa, "area": self.area, "p0": self.p0, "d0": self.d0,
+               "p0_a": self.p0_a, "p0_b": self.p0_b, "V0_a": self.V0_a, "V0_b": self.V0_b,
+               "symmetric": self.is_symmetric}
+        if self.is_symmetric:
+            out["c0"] = self.c0
+        return out
+
+    def to_yaml(self) -> dict:
+        """The rig.yaml ``spring:`` mapping of this spring."""
+        return {"kappa": float(self.kappa), "area": float(self.area), "d0": float(self.d0),
+                "chamber_a": {"p0": float(self.p0_a), "V0": float(self.V0_a)},
+                "chamber_b": {"p0": float(self.p0_b), "V0": float(self.V0_b)}}
 
 
 class SpringLaw:
-    """Scalar evaluator of eq. 3.16 with precomputed constants (no checks: callers keep q in range)."""
+    """Scalar evaluator of eq. 3.16 with precomputed constants (no checks: callers keep q in range).
+
+    Constants: kappa, area, c_a, c_b, d_a, d_b, p0_a, p0_b [SI]; q_inflection (F convex below,
+    concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa)."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "_e_a0", "_e_b0", "_tol", "_solver_constants", "_tab_poly", "_tab_inv_scale", "_tab_u0",
-                 "_tab_inv_du", "_tab_last")
+                 "e_a0", "e_b0", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
 
     def __init__(self, spring: SpringParams):
         k = float(spring.kappa)
@@ -43,17 +150,17 @@ class SpringLaw:
         self.p0_a = float(spring.p0_a)
         self.p0_b = float(spring.p0_b)
         # F is convex for q < q_inflection and concave above: Newton started on the correct side of
-        # the root converges monotonically (used by deflection()).
+        # the root converges monotonically (used by deflection_safe()).
         rho = (self.c_b / self.c_a) ** (1.0 / (k + 2.0))
         self.q_inflection = (self.d_b - rho * self.d_a) / (1.0 + rho)
         self.f_inflection = self.force(self.q_inflection)
-        self._e_a0 = self.d_a ** (1.0 - k)
-        self._e_b0 = self.d_b ** (1.0 - k)
-        self._tol = 1e-15 * (self.d_a + self.d_b)
-        c2 = k * (k + 1.0)
-        self._solver_constants = (k, -k, self.d_a, self.d_b, self.c_a, self.c_b, c2, -c2 * (k + 2.0))
+        self.e_a0 = self.d_a ** (1.0 - k)
+        self.e_b0 = self.d_b ** (1.0 - k)
+        self._c2 = k * (k + 1.0)
+        self._c3 = -k * (k + 1.0) * (k + 2.0)
         self._build_table()
 
+    # ---- the law at a deflection ------------------------------------------------------------
     def force(self, q: float) -> float:
         """F(q) [N], eq. 3.16."""
         k = self.kappa
@@ -64,7 +171,13 @@ class SpringLaw:
         k = self.kappa
         return -k * (self.c_a * (self.d_a + q) ** (-k - 1.0) + self.c_b * (self.d_b - q) ** (-k - 1.0))
 
+    def chamber_forces(self, q: float) -> tuple[float, float]:
+        """(A p_a, A p_b) [N]: the chamber forces c_a a^-kappa, c_b b^-kappa (F = their difference)."""
+        k = self.kappa
+        return self.c_a * (self.d_a + q) ** -k, self.c_b * (self.d_b - q) ** -k
+
     def force_and_rate(self, q: float) -> tuple[float, float]:
+        """(F [N], dF/dq [N/m])."""
         k = self.kappa
         a = self.d_a + q
         b = self.d_b - q
@@ -79,18 +192,84 @@ class SpringLaw:
         b = self.d_b - q
         fa = self.c_a * a ** -k
         fb = self.c_b * b ** -k
-        return -k * (fa / a + fb / b), k * (k + 1.0) * (fa / (a * a) - fb / (b * b))
+        return -k * (fa / a + fb / b), self._c2 * (fa / (a * a) - fb / (b * b))
 
     def energy(self, q: float) -> float:
         """Stored energy relative to q = 0 [J]: e(q) = -int_0^q F dq (so de/dq = -F)."""
         k1 = self.kappa - 1.0
-        return (self.c_a * ((self.d_a + q) ** -k1 - self._e_a0)
-                + self.c_b * ((self.d_b - q) ** -k1 - self._e_b0)) / k1
+        return (self.c_a * ((self.d_a + q) ** -k1 - self.e_a0) + self.c_b * ((self.d_b - q) ** -k1 - self.e_b0)) / k1
 
     def pressures(self, q: float) -> tuple[float, float]:
         """Absolute chamber pressures (p_a, p_b) [Pa], eq. 3.15."""
         k = self.kappa
         return self.p0_a * (self.d_a / (self.d_a + q)) ** k, self.p0_b * (self.d_b / (self.d_b - q)) ** k
+
+    def deflection_for_pressure(self, p_max: float) -> tuple[float, float]:
+        """Deflection interval (q_lo, q_hi) [m] in which both chamber pressures stay <= p_max [Pa]."""
+        k = self.kappa
+        if math.isinf(p_max):
+            return -self.d_a, self.d_b
+        q_lo = self.d_a * ((self.p0_a / p_max) ** (1.0 / k) - 1.0)  # chamber a compressed
+        q_hi = self.d_b * (1.0 - (self.p0_b / p_max) ** (1.0 / k))  # chamber b compressed
+        return q_lo, q_hi
+
+    # ---- the inverse law -----------------------------------------------------------------------
+    def leg_state(self, tau: float, dtau=None, q: float = 0.0, k: float = 0.0, f2: float = 0.0):
+        """The leg at force tau [N]: (q, k, F2, F3) with F(q) = tau, k = -dF/dq [N/m], F2, F3 =
+        d2F/dq2, d3F/dq3. The one Newton pass of every solver.
+
+        Start: with dtau given, the second-order Taylor predictor q - δ + δ² F2/(2k), δ = dtau/k,
+        from the state (q, k, F2) at force tau - dtau, for moves below PREDICT_GAP of the chamber
+        gap; else the Hermite table (deflection_estimate). Newton until |step| <= LEG_TOL of the
+        gap; the derivatives are those before the last step, updated to first order, and q gets
+        the second-order (Halley) term, so q is at rounding level. A step leaving the chamber
+        range or no convergence falls back to the monotone deflection_safe()."""
+        da = self.d_a
+        db = self.d_b
+        x = None
+        if dtau is not None:
+            dq = dtau / k
+            g = da + q if da + q < db - q else db - q  # gap to the nearer chamber end
+            if dq * dq < PREDICT_GAP * PREDICT_GAP * g * g:
+                x = q - dq + 0.5 * dq * dq * f2 / k
+        if x is None:
+            x = self.deflection_estimate(tau)
+        kap = self.kappa
+        mkap = -kap
+        ca = self.c_a
+        cb = self.c_b
+        tol2 = LEG_TOL * LEG_TOL
+        for _ in range(8):
+            a = da + x
+            b = db - x
+            ia = 1.0 / a
+            ib = 1.0 / b
+            fa = ca * a ** mkap * ia  # chamber force / chamber length
+            fb = cb * b ** mkap * ib
+            kk = kap * (fa + fb)
+            step = (fa * a - fb * b - tau) / kk
+            x += step
+            if step * step <= tol2 * a * b:
+                break
+            if not -da < x < db:
+                break
+        else:
+            x = math.nan  # no convergence: the fallback below
+        if not -da < x < db:
+            x = self.deflection_safe(tau)
+            a = da + x
+            b = db - x
+            ia = 1.0 / a
+            ib = 1.0 / b
+            fa = ca * a ** mkap * ia
+            fb = cb * b ** mkap * ib
+            kk = kap * (fa + fb)
+            step = 0.0
+        fa *= ia
+        fb *= ib
+        c2 = self._c2 * (fa - fb)
+        c3 = self._c3 * (fa * ia + fb * ib)
+        return x + 0.5 * c2 * step * step / kk, kk - c2 * step, c2 + c3 * step, c3
 
     def deflection_estimate(self, force: float) -> float:
         """Start value for the inverse law: q(force) [m] from the cubic Hermite table over
@@ -104,48 +283,12 @@ class SpringLaw:
             return c0 + t * (c1 + t * (c2 + t * c3))
         return self.deflection_safe(force)
 
-    @property
-    def solver_constants(self) -> tuple:
-        """(kappa, -kappa, d_a, d_b, c_a, c_b, kappa (kappa+1), -kappa (kappa+1) (kappa+2)) for the
-        solvers' inlined Newton passes (F = c_a a^-kappa - c_b b^-kappa and its derivatives)."""
-        return self._solver_constants
-
-    @property
-    def estimate_table(self) -> tuple:
-        """(per-interval Horner coefficients, 1/scale, u0, 1/du, number of intervals) of the table
-        behind deflection_estimate, for solvers that inline it."""
-        return self._tab_poly, self._tab_inv_scale, self._tab_u0, self._tab_inv_du, self._tab_last
-
     def deflection(self, force: float, q_guess: float | None = None) -> float:
         """q with F(q) = force [m] (inverse of eq. 3.16), converged to ~1e-15 of the gap to the
-        nearer chamber end.
-
-        Fast path: the table estimate (:meth:`deflection_estimate`), then one or two Newton steps.
-        Any doubt (a step leaving the chamber range or not contracting) falls back to
-        :meth:`deflection_safe`, which is monotone by construction.
-        """
+        nearer chamber end: leg_state() from the table, or the monotone deflection_safe() from
+        q_guess when one is given."""
         if q_guess is None:
-            q = self.deflection_estimate(force)
-            k = self.kappa
-            da, db, ca, cb = self.d_a, self.d_b, self.c_a, self.c_b
-            prev = math.inf
-            for _ in range(6):
-                a = da + q
-                b = db - q
-                if a <= 0.0 or b <= 0.0:
-                    break
-                fa = ca * a ** -k
-                fb = cb * b ** -k
-                step = (fa - fb - force) / (k * (fa / a + fb / b))
-                q += step
-                st = abs(step)
-                if st <= 1e-8 * (a if a < b else b):
-                    if -da < q < db:
-                        return q
-                    break
-                if st >= prev:
-                    break
-                prev = st
+            return self.leg_state(force)[0]
         return self.deflection_safe(force, q_guess)
 
     def deflection_safe(self, force: float, q_guess: float | None = None) -> float:
@@ -206,15 +349,6 @@ class SpringLaw:
         self._tab_u0 = -u_max
         self._tab_inv_du = 1.0 / du
         self._tab_last = n_nodes - 1
-
-    def deflection_for_pressure(self, p_max: float) -> tuple[float, float]:
-        """Deflection interval (q_lo, q_hi) [m] in which both chamber pressures stay <= p_max [Pa]."""
-        k = self.kappa
-        if math.isinf(p_max):
-            return -self.d_a, self.d_b
-        q_lo = self.d_a * ((self.p0_a / p_max) ** (1.0 / k) - 1.0)  # chamber a compressed
-        q_hi = self.d_b * (1.0 - (self.p0_b / p_max) ** (1.0 / k))  # chamber b compressed
-        return q_lo, q_hi
 
 
 # --------------------------------------------------------------------------------------------
@@ -297,9 +431,17 @@ def spring_deflection(spring: SpringParams, force):
     return _out(q)
 
 
-def deflection_limits(spring: SpringParams, limits: Limits) -> tuple[float, float]:
-    """Admissible spring deflection interval [m]: |q_f| <= max_spring_stroke and both chamber
-    pressures <= max_chamber_pressure."""
+def leg_deflections(springs, forces) -> np.ndarray:
+    """Per-leg inverse law: q_f,i with F_i(q_f,i) = forces[i] [m] for the legs' springs (3,)."""
+    f = np.asarray(forces, dtype=float)
+    if f.shape != (len(springs),):
+        raise ValueError(f"forces: must be {len(springs)} leg forces [N], got {forces!r}")
+    return np.array([float(spring_deflection(sp, fi)) for sp, fi in zip(springs, f)])
+
+
+def deflection_limits(spring: SpringParams, limits, leg: int | None = None) -> tuple[float, float]:
+    """Admissible spring deflection interval [m]: |q_f| <= the spring stroke limit (of `leg`, else
+    the common limits.max_spring_stroke) and both chamber pressures <= max_chamber_pressure."""
     q_lo, q_hi = spring.law.deflection_for_pressure(limits.max_chamber_pressure)
-    s = limits.max_spring_stroke
+    s = limits.max_spring_stroke if leg is None else limits.spring_strokes[leg]
     return max(q_lo, -s), min(q_hi, s)

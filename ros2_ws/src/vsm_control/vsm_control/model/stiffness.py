@@ -23,6 +23,7 @@ import numpy as np
 
 from .kinematics import _pose, leg_geometry_scalar
 from .params import VSMParams
+from .spring import leg_deflections
 
 
 def eig_sym2(k11: float, k12: float, k22: float) -> tuple[tuple[float, float], tuple[tuple[float, float], tuple[float, float]]]:
@@ -66,9 +67,10 @@ def _check_qa(q_a) -> np.ndarray:
     return q
 
 
-def stiffness_parts_scalar(law, jac, hess, taus, ks):
-    """(K_active, K_passive) as ((a11, a12, a22), (p11, p12, p22)) from per-leg J† rows, Hessians
-    (hbb, hbg, hgg), leg forces τ_i [N] and spring stiffnesses k_i = -dF/dq [N/m]."""
+def stiffness_parts_scalar(jac, hess, taus, ks):
+    """(K_active, K_passive) as ((a11, a12, a22), (p11, p12, p22)) [Nm/rad] from per-leg J† rows,
+    Hessians (hbb, hbg, hgg), leg forces τ_i [N] and spring stiffnesses k_i = -dF/dq [N/m] (eq. 3.18:
+    K_active = -sum τ_i H_i, K_passive = sum k_i J†_iᵀ J†_i)."""
     a11 = a12 = a22 = p11 = p12 = p22 = 0.0
     for (jb, jg), (hbb, hbg, hgg), tau, k in zip(jac, hess, taus, ks):
         a11 -= tau * hbb
@@ -80,16 +82,42 @@ def stiffness_parts_scalar(law, jac, hess, taus, ks):
     return (a11, a12, a22), (p11, p12, p22)
 
 
-def stiffness_from_deflections_scalar(law, jac, hess, q_f):
-    """Leg forces τ_i = F(q_f,i) (eq. 3.17) and K = K_active + K_passive (eq. 3.18, user sign) from
-    the spring deflections q_f and the leg geometry (jac, hess from leg_geometry_scalar), plain
-    floats: (taus, (a11, a12, a22), (p11, p12, p22), (k11, k12, k22), eig_sym2 of K)."""
+def stiffness_sum(jac, hess, taus, ks) -> tuple[float, float, float]:
+    """K = K_active + K_passive as (k11, k12, k22) [Nm/rad] (eq. 3.18, user sign), see
+    stiffness_parts_scalar."""
+    (a11, a12, a22), (p11, p12, p22) = stiffness_parts_scalar(jac, hess, taus, ks)
+    return a11 + p11, a12 + p12, a22 + p22
+
+
+def leg_deflections_from_pose(params: VSMParams, lengths, q_a) -> list:
+    """q_f,i = l_i - q_a,i (eq. 3.4) [m], checked against each leg's chamber range (ValueError)."""
+    out = []
+    for i, (length, qa, law) in enumerate(zip(lengths, q_a, params.laws)):
+        qf = length - qa
+        if not -law.d_a < qf < law.d_b:  # also rejects NaN
+            raise ValueError(f"q_a: spring deflection of leg {i + 1} is {qf:.6g} m, outside the chamber range "
+                             f"(-{law.d_a:.6g}, {law.d_b:.6g}) m")
+        out.append(qf)
+    return out
+
+
+def leg_forces_and_stiffnesses(laws, q_f) -> tuple[list, list]:
+    """(τ_i = F_i(q_f,i) [N], k_i = -dF_i/dq [N/m]) per leg, each leg's spring law."""
     taus, ks = [], []
-    for qf in q_f:
+    for law, qf in zip(laws, q_f):
         f, r = law.force_and_rate(qf)
         taus.append(f)
         ks.append(-r)
-    active, passive = stiffness_parts_scalar(law, jac, hess, taus, ks)
+    return taus, ks
+
+
+def stiffness_from_deflections_scalar(laws, jac, hess, q_f):
+    """Leg forces τ_i = F_i(q_f,i) (eq. 3.17, each leg's law) and K = K_active + K_passive (eq. 3.18,
+    user sign) from the spring deflections q_f and the leg geometry (jac, hess from
+    leg_geometry_scalar), plain floats: (taus, (a11, a12, a22), (p11, p12, p22), (k11, k12, k22),
+    eig_sym2 of K)."""
+    taus, ks = leg_forces_and_stiffnesses(laws, q_f)
+    active, passive = stiffness_parts_scalar(jac, hess, taus, ks)
     k = (active[0] + passive[0], active[1] + passive[1], active[2] + passive[2])
     return taus, active, passive, k, eig_sym2(*k)
 
@@ -102,15 +130,10 @@ def stiffness(params: VSMParams, pose, q_a) -> StiffnessResult:
     """
     beta, gamma = _pose(pose)
     q = _check_qa(q_a).tolist()
-    law = params.spring.law
     lengths, jac, hess = leg_geometry_scalar(params, beta, gamma)
-    q_f = [l_i - qa for l_i, qa in zip(lengths, q)]
-    for i, qf in enumerate(q_f):
-        if not -law.d_a < qf < law.d_b:
-            raise ValueError(f"q_a: spring deflection of leg {i + 1} is {qf:.6g} m, outside the chamber range "
-                             f"(-{law.d_a:.6g}, {law.d_b:.6g}) m")
+    q_f = leg_deflections_from_pose(params, lengths, q)
     taus, (a11, a12, a22), (p11, p12, p22), (k11, k12, k22), ((lo, hi), (v_lo, v_hi)) = \
-        stiffness_from_deflections_scalar(law, jac, hess, q_f)
+        stiffness_from_deflections_scalar(params.laws, jac, hess, q_f)
     torque = (sum(t * j[0] for t, j in zip(taus, jac)), sum(t * j[1] for t, j in zip(taus, jac)))
     return StiffnessResult(
         matrix=np.array([[k11, k12], [k12, k22]]),
@@ -135,40 +158,21 @@ def stiffness_matrix(params: VSMParams, pose, q_a) -> np.ndarray:
         qa = (float(qa0), float(qa1), float(qa2))
     except (TypeError, ValueError):
         raise ValueError(f"q_a: must be 3 finite actuator lengths [m], got {q_a!r}") from None
-    law = params.spring.law
-    kap = law.kappa
-    da, db, ca, cb = law.d_a, law.d_b, law.c_a, law.c_b
     lengths, jac, hess = leg_geometry_scalar(params, beta, gamma)
-    k11 = k12 = k22 = 0.0
-    for i in (0, 1, 2):
-        q = lengths[i] - qa[i]
-        a = da + q
-        b = db - q
-        if not (a > 0.0 and b > 0.0):  # also rejects NaN
-            raise ValueError(f"q_a: spring deflection of leg {i + 1} is {q:.6g} m, outside the chamber range "
-                             f"(-{da:.6g}, {db:.6g}) m")
-        fa = ca * a ** -kap
-        fb = cb * b ** -kap
-        tau = fa - fb
-        k = kap * (fa / a + fb / b)
-        jb, jg = jac[i]
-        hbb, hbg, hgg = hess[i]
-        k11 += k * jb * jb - tau * hbb
-        k12 += k * jb * jg - tau * hbg
-        k22 += k * jg * jg - tau * hgg
+    q_f = leg_deflections_from_pose(params, lengths, qa)
+    taus, ks = leg_forces_and_stiffnesses(params.laws, q_f)
+    k11, k12, k22 = stiffness_sum(jac, hess, taus, ks)
     return np.array([[k11, k12], [k12, k22]])
 
 
 def stiffness_from_leg_forces(params: VSMParams, pose, leg_forces) -> StiffnessResult:
-    """K from measured leg forces τ (3,) [N] at pose x: q_f from the inverse spring law, then
+    """K from measured leg forces τ (3,) [N] at pose x: q_f from each leg's inverse spring law, then
     q_a = l(x) - q_f (thesis 5.1: force sensors + the analytic spring law)."""
-    from .spring import spring_deflection
-
     beta, gamma = _pose(pose)
     tau = np.asarray(leg_forces, dtype=float)
     if tau.shape != (3,) or not np.all(np.isfinite(tau)):
         raise ValueError(f"leg_forces: must be 3 finite forces [N], got {leg_forces!r}")
-    q_f = np.asarray(spring_deflection(params.spring, tau))
+    q_f = leg_deflections(params.springs, tau)
     lengths, _, _ = leg_geometry_scalar(params, beta, gamma, second_order=False)
     return stiffness(params, (beta, gamma), np.array(lengths) - q_f)
 

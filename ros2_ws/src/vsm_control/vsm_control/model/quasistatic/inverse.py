@@ -1,0 +1,366 @@
+"""The inverse quasi-static problem (Table 2, Alg. 4/5 replaced): x, f (+ objective) -> q_a, q_f.
+
+With pose and load fixed the leg forces are τ = tp + s n (vsm_control.model.quasistatic.preload);
+the limits make an interval [s_lo, s_hi] of the preload s (limits.py); the objective picks s:
+  pitch_stiffness / roll_stiffness  K_vv(s) = t (convex K_vv: targets.solve_stiffness_target,
+      branch by the reference preload), 'weighted_fit' and 'min_energy' by the global 1-D search
+      (scalar.global_minimize: the warm start only seeds it), 'min_force' exactly (piecewise
+      linear), 'preload' given. The configuration at s is then computed to rounding level and
+      verified (finish_inverse).
+"""
+from __future__ import annotations
+
+import math
+from functools import partial
+
+from ..kinematics import PITCH, ROLL, _pose, leg_geometry_scalar
+from ..params import Limits, VSMParams
+from ..stiffness import stiffness_parts_scalar
+from .limits import limit_check, limit_table, pose_violation, preload_interval, stroke_limits, vec
+from .preload import PreloadFamily
+from .results import EQUILIBRIUM_TOL, SPRING_TOL, InverseResult, array
+from .scalar import global_minimize
+from .targets import AXIS_NAMES, TARGET_RTOL, fit_targets_unreachable, range_of, solve_stiffness_target, \
+    target_reachable
+
+OBJECTIVES = ("pitch_stiffness", "roll_stiffness", "weighted_fit", "min_energy", "min_force", "preload")
+GLOBAL_OBJECTIVES = ("weighted_fit", "min_energy")   # several local minima possible: global search
+TIE_RTOL = 1e-9             # minima whose values agree to this (relative) are a tie: the larger preload wins
+_FORCE_RTOL = 1e-14         # final spring solve: |F(q_f) - τ| below this fraction of the chamber forces (~50 ulp)
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def _finite_or_none(value, name: str, positive: bool = False):
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    if positive and not v > 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return v
+
+
+def _infer_objective(objective, pitch_stiffness, roll_stiffness, preload) -> str:
+    if objective is not None:
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective: must be one of {OBJECTIVES}, got {objective!r}")
+        return objective
+    if pitch_stiffness is not None and roll_stiffness is not None:
+        return "weighted_fit"
+    if pitch_stiffness is not None:
+        return "pitch_stiffness"
+    if roll_stiffness is not None:
+        return "roll_stiffness"
+    if preload is not None:
+        return "preload"
+    return "min_energy"
+
+
+def _targets(objective, t_pitch, t_roll, weights, s_given) -> dict:
+    if objective in ("pitch_stiffness", "roll_stiffness"):
+        t = t_pitch if objective == "pitch_stiffness" else t_roll
+        if t is None:
+            raise ValueError(f"{objective}: required by objective '{objective}'")
+        return {objective: t}
+    if objective == "weighted_fit":
+        if t_pitch is None or t_roll is None:
+            raise ValueError("pitch_stiffness, roll_stiffness: both required by objective 'weighted_fit'")
+        w = (1.0 / t_pitch ** 2, 1.0 / t_roll ** 2) if weights is None else vec(weights, 2, "weights", "(rad/Nm)^2")
+        if w[0] < 0.0 or w[1] < 0.0 or w[0] + w[1] == 0.0:
+            raise ValueError(f"weights: must be >= 0 and not both 0, got {weights!r}")
+        return {"pitch_stiffness": t_pitch, "roll_stiffness": t_roll, "weights": list(w)}
+    if objective == "preload":
+        if s_given is None:
+            raise ValueError("preload: required by objective 'preload'")
+        return {"preload": s_given}
+    return {}
+
+
+def _reference(warm_start) -> tuple[float, tuple]:
+    """(reference preload [N], seeds of the global search) of a warm start."""
+    if warm_start is None:
+        return 0.0, ()
+    if isinstance(warm_start, InverseResult):
+        s = warm_start.preload if math.isfinite(warm_start.preload) else 0.0
+        return s, tuple(m[0] for m in warm_start.preload_minima) + (s,)
+    s = _finite_or_none(warm_start, "warm_start")
+    return s, (s,)
+
+
+def _global_choice(minima) -> float:
+    """The global minimum's preload; on a tie (values within TIE_RTOL) the larger preload."""
+    best = min(v for _, v in minima)
+    return max(s for s, v in minima if v <= best + TIE_RTOL * max(abs(best), 1e-12))
+
+
+def _kernel_and_min_norm(jac, f):
+    """(unit kernel n of J†ᵀ with sum(n) >= 0, minimum-norm forces tp = J† (J†ᵀJ†)⁻¹ f) or None
+    at a singular pose."""
+    (jb0, jg0), (jb1, jg1), (jb2, jg2) = jac
+    n0 = jb1 * jg2 - jb2 * jg1  # cross product of J†'s two columns
+    n1 = jb2 * jg0 - jb0 * jg2
+    n2 = jb0 * jg1 - jb1 * jg0
+    nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    m11 = jb0 * jb0 + jb1 * jb1 + jb2 * jb2
+    m12 = jb0 * jg0 + jb1 * jg1 + jb2 * jg2
+    m22 = jg0 * jg0 + jg1 * jg1 + jg2 * jg2
+    det = m11 * m22 - m12 * m12
+    if not nn > 1e-12 * (m11 + m22) or not det > 1e-24 * (m11 + m22) ** 2:
+        return None
+    if n0 + n1 + n2 < 0.0:
+        nn = -nn
+    y0 = (m22 * f[0] - m12 * f[1]) / det
+    y1 = (m11 * f[1] - m12 * f[0]) / det
+    return (n0 / nn, n1 / nn, n2 / nn), (jb0 * y0 + jg0 * y1, jb1 * y0 + jg1 * y1, jb2 * y0 + jg2 * y1)
+
+
+def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective: str | None = None, *,
+                  pitch_stiffness: float | None = None, roll_stiffness: float | None = None,
+                  weights=None, preload: float | None = None, warm_start=None,
+                  limits: Limits | None = None, spring_stroke_limits=None,
+                  report_range: bool = True) -> InverseResult:
+    """Actuator lengths q_a and spring deflections q_f that hold pose x [rad] under the load
+    f = external_torque [Nm] (J†ᵀτ = f), with the internal preload chosen for ``objective``.
+
+    objective: one of OBJECTIVES (None: inferred from the targets given; default 'min_energy').
+    pitch_stiffness / roll_stiffness: targets for K_bb / K_gg [Nm/rad] (both: 'weighted_fit').
+    weights: (w_b, w_g) of 'weighted_fit' [(rad/Nm)²] (default 1/t²). preload: s [N] for 'preload'.
+    warm_start: a previous InverseResult or a preload value [N]: picks the stiffness branch of a
+        single target; seeds (only speeds up) the global search of 'weighted_fit' / 'min_energy'.
+    limits: override of params.limits (e.g. relaxed limits for an offline study).
+    spring_stroke_limits: per-leg |q_f| limits (3,) [m] tighter than limits.spring_strokes.
+    report_range: make reachable_range (pitch and roll) available, computed on first access; False:
+        not available except when the solve needed it (unreachable target, weighted_fit).
+
+    Failure codes: 'pose_outside_workspace', 'singular_pose', 'infeasible_limits',
+    'stiffness_target_unreachable', 'preload_outside_range', 'unstable_equilibrium',
+    'no_convergence'. On 'stiffness_target_unreachable' the nearest admissible configuration
+    (weighted_fit: the best fit; a target counts as unreachable when it lies outside its own
+    reachable range) is returned with the reachable ranges in ``reason`` and ``reachable_range``
+    (success False, configuration_valid True): callers must check ``success`` before commanding it.
+    """
+    beta, gamma = _pose(pose)
+    f = vec(external_torque, 2, "external_torque", "Nm")
+    objective = _infer_objective(objective, pitch_stiffness, roll_stiffness, preload)
+    t_pitch = _finite_or_none(pitch_stiffness, "pitch_stiffness", True)
+    t_roll = _finite_or_none(roll_stiffness, "roll_stiffness", True)
+    s_given = _finite_or_none(preload, "preload")
+    targets = _targets(objective, t_pitch, t_roll, weights, s_given)
+    s_ref, seeds = _reference(warm_start)
+    lim = params.limits if limits is None else limits
+    stroke = stroke_limits(lim, spring_stroke_limits)
+    violation = pose_violation(lim, beta, gamma)
+    if violation:
+        return _fail_inverse(objective, beta, gamma, f, "pose_outside_workspace", violation, targets=targets)
+
+    laws = params.laws
+    lengths, jac, hess = leg_geometry_scalar(params, beta, gamma)
+    kernel = _kernel_and_min_norm(jac, f)
+    if kernel is None:
+        return _fail_inverse(objective, beta, gamma, f, "singular_pose", "J† loses rank at this pose",
+                             targets=targets, lengths=lengths)
+    n, tp = kernel
+    table = limit_table(laws, lim, stroke)
+    bounds = preload_interval(table, lengths, n, tp)
+    if bounds[0] is None:
+        return _fail_inverse(objective, beta, gamma, f, "infeasible_limits", bounds[1], targets=targets,
+                             lengths=lengths, n=n, preload_range=bounds[2])
+    s_lo, s_hi = bounds
+    prob = PreloadFamily(laws, lengths, jac, hess, n, tp, ROLL if objective == "roll_stiffness" else PITCH)
+    reachable: dict = {}
+    status, reason, fit_unreachable, minima = "ok", "", None, ()
+
+    if objective in ("pitch_stiffness", "roll_stiffness"):
+        t = targets[objective]
+        s, ok, rng = solve_stiffness_target(prob, t, s_lo, s_hi, min(max(s_ref, s_lo), s_hi), False)
+        if rng is not None:
+            reachable[objective] = rng
+        if not ok:
+            status = "stiffness_target_unreachable"
+            reason = (f"{objective.replace('_', ' ')} target {t:.6g} Nm/rad is outside the reachable range "
+                      f"[{rng[0]:.6g}, {rng[1]:.6g}] Nm/rad at this pose and load; nearest admissible returned")
+    elif objective == "weighted_fit":
+        s, minima, fit_unreachable = _weighted_fit(prob, targets, s_lo, s_hi, seeds, reachable)
+    elif objective == "min_energy":
+        minima = tuple(global_minimize(prob.energy, s_lo, s_hi, seeds)[0])
+        s = _global_choice(minima)
+    elif objective == "min_force":
+        s = _min_max_force(tp, n, s_lo, s_hi)
+    else:  # preload
+        s = s_given
+        if not s_lo <= s <= s_hi:
+            status = "preload_outside_range"
+            reason = f"preload {s:.6g} N outside the admissible range [{s_lo:.6g}, {s_hi:.6g}] N"
+            s = min(max(s, s_lo), s_hi)
+    iterations = prob.evals
+    src = (laws, lengths, jac, hess, n, tp, s_lo, s_hi)
+    return finish_inverse(table, objective, beta, gamma, f, prob, s, (s_lo, s_hi), targets, reachable, status,
+                          reason, iterations, partial(range_of, src) if report_range else None, fit_unreachable,
+                          minima)
+
+
+def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, seeds, reachable: dict):
+    """Global minimum of Phi(s) = w_b (K_bb - t_b)² + w_g (K_gg - t_g)² on [s_lo, s_hi]:
+    (s, minima, unreachable-target reason or None). The reachability rule (fit_targets_unreachable)
+    is decided from the search's samples where they suffice: max K_vv is at an end (convexity), and
+    a sample at or below the target proves min K_vv <= t."""
+    t_b, t_g = targets["pitch_stiffness"], targets["roll_stiffness"]
+    w0, w1 = targets["weights"]
+    samples = []
+
+    def fun(s):
+        both = prob.both_entries(s)
+        samples.append((s, both))
+        (vb, b1, b2), (vg, g1, g2) = both
+        eb, eg = vb - t_b, vg - t_g
+        return (w0 * eb * eb + w1 * eg * eg, 2.0 * (w0 * eb * b1 + w1 * eg * g1),
+                2.0 * (w0 * (b1 * b1 + eb * b2) + w1 * (g1 * g1 + eg * g2)))
+
+    minima = tuple(global_minimize(fun, s_lo, s_hi, seeds)[0])
+    s = _global_choice(minima)
+    ends = [both for x, both in samples if x == s_lo or x == s_hi]
+    unmet = []
+    for (axis, name), t, w in zip(AXIS_NAMES, (t_b, t_g), (w0, w1)):
+        if w == 0.0:
+            continue
+        tol = 1e3 * TARGET_RTOL * max(1.0, t)
+        if ends and t > max(e[axis][0] for e in ends) + tol:
+            unmet.append(name)
+            continue
+        if len(ends) == 2 and any(both[axis][0] <= t + tol for _, both in samples):
+            continue
+        x, both = min(samples, key=lambda item: item[1][axis][0])
+        if not target_reachable(prob, axis, t, x, s_lo, s_hi, tol, both[axis]):
+            unmet.append(name)
+    if len(ends) != 2:  # degenerate interval: the general rule
+        unmet = fit_targets_unreachable(prob, ((t_b, w0), (t_g, w1)), s, s_lo, s_hi)
+    if not unmet:
+        return s, minima, None
+    src = (prob.laws, prob.lengths, prob.jac, prob.hess, prob.n, prob.tp, s_lo, s_hi)
+    for axis, name in AXIS_NAMES:
+        reachable[name] = range_of(src, axis)
+    reason = "; ".join(
+        f"{name.replace('_', ' ')} target {targets[name]:.6g} Nm/rad is outside its reachable range "
+        f"[{reachable[name][0]:.6g}, {reachable[name][1]:.6g}] Nm/rad" for name in unmet)
+    # reported only if the best fit is otherwise a valid configuration (checked by the finish)
+    return s, minima, reason + " at this pose and load; best weighted fit returned"
+
+
+def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:
+    """argmin_s max_i |tp_i + s n_i| on [s_lo, s_hi] (convex piecewise linear: exact by candidates)."""
+    cands = [s_lo, s_hi]
+    for i in range(3):
+        if n[i] != 0.0:
+            cands.append(-tp[i] / n[i])
+        for j in range(i + 1, 3):
+            for sign in (1.0, -1.0):
+                den = n[i] - sign * n[j]
+                if den != 0.0:
+                    cands.append((sign * tp[j] - tp[i]) / den)
+    best_s, best_v = s_lo, math.inf
+    for s in cands:
+        if s_lo <= s <= s_hi:
+            v = max(abs(tp[i] + s * n[i]) for i in range(3))
+            if v < best_v:
+                best_s, best_v = s, v
+    return best_s
+
+
+def _fail_inverse(objective, beta, gamma, f, status, reason, *, targets=None, reachable=None,
+                  preload_range=(math.nan, math.nan), iterations=0, n=_NAN3, lengths=_NAN3) -> InverseResult:
+    nan = math.nan
+    nan3 = array(_NAN3)
+    nan22 = array((nan,) * 4, (2, 2))
+    return InverseResult(
+        success=False, status=status, reason=reason, objective=objective, pose=array((beta, gamma)),
+        external_torque=array(f), actuator_lengths=nan3, spring_deflections=nan3, leg_forces=nan3,
+        leg_lengths=array(lengths), kernel_direction=array(n), preload=nan, preload_range=tuple(preload_range),
+        stiffness_matrix=nan22, stiffness_active=nan22, stiffness_passive=nan22,
+        stiffness_eigenvalues=array((nan, nan)), chamber_pressures=array((nan,) * 6, (3, 2)), spring_energy=nan,
+        targets=dict(targets or {}), iterations=iterations, residuals={}, violations=(),
+        _reachable=dict(reachable or {}))
+
+
+def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_range, targets, reachable, status,
+                   reason, iterations, range_source=None, fit_unreachable: str | None = None,
+                   minima=()) -> InverseResult:
+    """The configuration at preload s, computed exactly and verified: deflections solved to rounding
+    level (SpringLaw.leg_state from the last evaluation, then the force residual checked against
+    _FORCE_RTOL of the chamber forces, the monotone inverse if it is not met), forces, pressures,
+    energy and K from them; residuals, every limit, stability and the stiffness target checked.
+    fit_unreachable: the weighted fit's unreachable-target reason, reported when the configuration
+    passes the checks (a limit violation, non-convergence or instability is the more basic failure)."""
+    n, tp, lengths, jac, hess, laws = prob.n, prob.tp, prob.lengths, prob.jac, prob.hess, prob.laws
+    prob.legs(s)
+    check, force_max, chamber_max = table.check, table.force_max, table.chamber_force_max
+    q_f, q_a, taus, ks, pressures = [], [], [], [], []
+    res_spring = energy = t_b = t_g = 0.0
+    within = True
+    for i, law in enumerate(laws):
+        tau_req = tp[i] + s * n[i]
+        x = prob.q[i]
+        fa, fb = law.chamber_forces(x)
+        r = fa - fb - tau_req
+        if not -_FORCE_RTOL * (fa + fb) <= r <= _FORCE_RTOL * (fa + fb):
+            x = law.deflection_safe(tau_req)
+            fa, fb = law.chamber_forces(x)
+            r = fa - fb - tau_req
+        # the state of the final pass as computed (no extrapolation)
+        a = law.d_a + x
+        b = law.d_b - x
+        tau = fa - fb
+        qa = lengths[i] - x
+        q_f.append(x)
+        q_a.append(qa)
+        taus.append(tau)
+        ks.append(law.kappa * (fa / a + fb / b))
+        pressures.append((fa / law.area, fb / law.area))
+        res_spring = max(res_spring, abs(r))
+        energy += (fa * a + fb * b - law.c_a * law.e_a0 - law.c_b * law.e_b0) / (law.kappa - 1.0)
+        t_b += tau * jac[i][0]
+        t_g += tau * jac[i][1]
+        qa_min, qa_max, qf_max = check[i]
+        if not (qa_min <= qa <= qa_max and -qf_max <= x <= qf_max and -force_max <= tau <= force_max
+                and fa <= chamber_max[i] and fb <= chamber_max[i]):
+            within = False
+    res_kin = max(abs(lengths[i] - q_a[i] - q_f[i]) for i in range(3))
+    (a11, a12, a22), (p11, p12, p22) = stiffness_parts_scalar(jac, hess, taus, ks)
+    k11, k12, k22 = a11 + p11, a12 + p12, a22 + p22
+    mean = 0.5 * (k11 + k22)
+    rad = math.hypot(0.5 * (k11 - k22), k12)
+    e_lo, e_hi = mean - rad, mean + rad  # eigenvalues as eig_sym2; eigenvectors on first access
+    res_eq = math.hypot(t_b - f[0], t_g - f[1])
+    residuals = {"equilibrium": res_eq, "spring": res_spring, "kinematic": res_kin}
+    if objective in ("pitch_stiffness", "roll_stiffness"):
+        residuals["target"] = (k11 if objective == "pitch_stiffness" else k22) - targets[objective]
+    elif objective == "weighted_fit":
+        residuals["target"] = math.hypot(k11 - targets["pitch_stiffness"], k22 - targets["roll_stiffness"])
+    violations = () if within else limit_check(table.lim, q_a, q_f, taus, [p for pp in pressures for p in pp],
+                                               table.stroke)
+    if status == "ok":
+        if violations:
+            status, reason = "infeasible_limits", "; ".join(violations)
+        elif not (res_eq < EQUILIBRIUM_TOL and res_spring < SPRING_TOL):
+            status, reason = "no_convergence", f"equilibrium residual {res_eq:.3g} Nm, spring residual {res_spring:.3g} N"
+        elif not e_lo > 0.0:
+            status, reason = "unstable_equilibrium", (
+                f"stiffness eigenvalues ({e_lo:.6g}, {e_hi:.6g}) Nm/rad: the configuration is not stable")
+        elif objective in ("pitch_stiffness", "roll_stiffness") and \
+                abs(residuals["target"]) > 1e3 * TARGET_RTOL * max(1.0, targets[objective]):
+            status, reason = "no_convergence", f"stiffness target residual {residuals['target']:.3g} Nm/rad"
+        elif fit_unreachable is not None:
+            status, reason = "stiffness_target_unreachable", fit_unreachable
+    return InverseResult(
+        success=status == "ok", status=status, reason=reason, objective=objective, pose=array((beta, gamma)),
+        external_torque=array(f), actuator_lengths=array(q_a), spring_deflections=array(q_f),
+        leg_forces=array(taus), leg_lengths=array(lengths), kernel_direction=array(n), preload=float(s),
+        preload_range=(float(s_range[0]), float(s_range[1])),
+        stiffness_matrix=array((k11, k12, k12, k22), (2, 2)), stiffness_active=array((a11, a12, a12, a22), (2, 2)),
+        stiffness_passive=array((p11, p12, p12, p22), (2, 2)), stiffness_eigenvalues=array((e_lo, e_hi)),
+        chamber_pressures=array(pressures), spring_energy=energy, targets=targets, iterations=iterations,
+        residuals=residuals, violations=violations, preload_minima=tuple(minima), _reachable=reachable,
+        _range_source=range_source)

@@ -1,0 +1,273 @@
+"""The 1-D scalar solvers of the inverse problem (functions of the preload s [N]).
+
+Every `fun` returns (value, d1, d2): the value and its first and second derivatives.
+  model_step / final_step / rtsafe: safeguarded quadratic-model (then Newton) root finding in a
+      bracket, with the last step taken without evaluation when its predicted residual is small;
+  convex_min: minimum of a convex function reusing earlier evaluations;
+  global_minimize: every local minimum of a smooth function on an interval (sampling with a
+      curvature-aware check between samples, then safeguarded Newton in each bracket), so the
+      caller gets the global one; a stationary point counts as a minimum only with d2 > 0.
+"""
+from __future__ import annotations
+
+import math
+
+# global_minimize: the largest gap between the initial samples, as a fraction of the interval
+GLOBAL_MAX_GAP = 0.25
+# global_minimize: Newton in a bracket stops when the predicted decrease d1^2 / (2 d2) is below
+# this fraction of max(1, |value|)
+GLOBAL_FTOL = 1e-13
+GLOBAL_MAX_EVALS = 200
+
+
+def model_step(g: float, d1: float, d2: float):
+    """Step to the root of the local quadratic model g + d1 δ + d2 δ²/2 that lies in the Newton
+    direction (the root nearest 0, written without cancellation); the Newton step -g/d1 when the
+    model has no real root; None when d1 = 0."""
+    if d1 == 0.0:
+        return None
+    disc = d1 * d1 - 2.0 * d2 * g
+    if disc <= 0.0:
+        return -g / d1
+    return -2.0 * g / (d1 + math.copysign(math.sqrt(disc), d1))
+
+
+def final_step(x: float, g: float, d1: float, d2: float, tol: float, lo: float, hi: float, other=None):
+    """The point of a last step from x (residual g = value - target, derivatives d1, d2) if it
+    lands in [lo, hi] (any order) and its predicted residual is small, else None. The caller
+    does not evaluate there: the final configuration is computed and verified by the inverse's finish.
+
+    Without an earlier point: the Newton step if its predicted residual |d2/2 δ²| < tol/10. With
+    other = (s, d2) of an earlier evaluation also: the root of the quadratic model (_model_step)
+    corrected by one Newton step on the cubic term d3 δ³/6, d3 = (d2 - d2_other) / (x - s_other),
+    if |d3 δ³/6| < tol/20 (the finite-difference d3 is only an estimate: half the Newton margin)."""
+    if d1 == 0.0:
+        return None
+    step = -g / d1
+    if 0.5 * d2 * step * step > 0.1 * tol or 0.5 * d2 * step * step < -0.1 * tol:
+        if other is None or other[0] == x:
+            return None
+        disc = d1 * d1 - 2.0 * d2 * g  # _model_step, inline (hot path)
+        if disc > 0.0:
+            step = -2.0 * g / (d1 + math.copysign(math.sqrt(disc), d1))
+        cubic = (d2 - other[1]) / (x - other[0]) * step * step * step / 6.0
+        if cubic > 0.05 * tol or cubic < -0.05 * tol:
+            return None
+        slope = d1 + d2 * step
+        if slope * d1 <= 0.0:
+            return None
+        step -= cubic / slope
+    x_new = x + step
+    if lo < hi:
+        return x_new if lo <= x_new <= hi else None
+    return x_new if hi <= x_new <= lo else None
+
+
+def rtsafe(fun, target: float, lo: float, hi: float, x: float, val: float, d1: float, tol_f: float,
+            max_iter: int = 60, d2: float = math.inf, other=None):
+    """Root of fun(x)[0] = target between lo (value < target) and hi (value > target), in any
+    order: quadratic-model (then Newton) steps safeguarded by bisection, starting at x with known
+    (val, d1, d2); other = (s, d2) of an earlier evaluation (see final_step). fun returns
+    (value, d1, d2). Returns (x, value, iterations); value is nan when the last step was taken
+    without evaluation (see final_step)."""
+    for it in range(1, max_iter + 1):
+        g = val - target
+        if abs(g) <= tol_f:
+            return x, val, it
+        if g < 0.0:
+            lo = x
+        else:
+            hi = x
+        xf = final_step(x, g, d1, d2, tol_f, lo, hi, other)
+        if xf is not None:
+            return xf, math.nan, it
+        a, b = (lo, hi) if lo < hi else (hi, lo)
+        step = model_step(g, d1, d2) if d2 != math.inf else None
+        x_new = x + step if step is not None else math.nan
+        if not a < x_new < b:
+            x_new = x - g / d1 if d1 != 0.0 else math.nan
+            if not a < x_new < b:
+                x_new = 0.5 * (a + b)
+        if abs(x_new - x) <= 1e-15 * max(1.0, abs(x)):
+            return x_new, fun(x_new)[0], it
+        other = (x, d2)
+        x = x_new
+        val, d1, d2 = fun(x)
+    return x, val, max_iter
+
+
+def convex_min(fun, hist, s_lo: float, s_hi: float, lo_v, hi_v, tol: float, max_iter: int = 60):
+    """(argmin, min) of a convex fun (value, d1, d2) on [s_lo, s_hi], reusing the evaluations in
+    hist [(s, value, d1, d2)]: Newton on fun' from the known point of smallest slope, bracketed;
+    stops when the predicted remaining decrease d1²/(2 d2) is below tol (value extrapolated)."""
+    if lo_v[1] >= 0.0:
+        return s_lo, lo_v[0]
+    if hi_v[1] <= 0.0:
+        return s_hi, hi_v[0]
+    a, b = s_lo, s_hi  # fun'(a) < 0 < fun'(b)
+    best = None
+    for s, v, g1, g2 in hist:
+        if g1 < 0.0 and s > a:
+            a = s
+        elif g1 > 0.0 and s < b:
+            b = s
+    for item in hist:
+        if a <= item[0] <= b and (best is None or abs(item[2]) < abs(best[2])):
+            best = item
+    x, v, g1, g2 = best if best is not None else (0.5 * (a + b), *fun(0.5 * (a + b)))
+    for _ in range(max_iter):
+        if g2 > 0.0:
+            step = g1 / g2
+            if 0.5 * g1 * step <= tol and a <= x - step <= b:
+                return x - step, v - 0.5 * g1 * step
+            x_new = x - step
+        else:
+            x_new = math.nan
+        if not a < x_new < b:
+            x_new = 0.5 * (a + b)
+        if b - a <= 1e-13 * max(1.0, abs(x_new)):
+            return x_new, fun(x_new)[0]
+        x = x_new
+        v, g1, g2 = fun(x)
+        if g1 < 0.0:
+            a = x
+        else:
+            b = x
+    return x, v
+
+
+
+
+# --------------------------------------------------------------------------------------------
+# global minimisation on an interval
+# --------------------------------------------------------------------------------------------
+def _slope_right(d1: float, d2: float) -> int:
+    """Sign of fun' just right of a point with fun' = d1, fun'' = d2 (0: undecided)."""
+    if d1 != 0.0:
+        return 1 if d1 > 0.0 else -1
+    return 1 if d2 > 0.0 else (-1 if d2 < 0.0 else 0)
+
+
+def _slope_left(d1: float, d2: float) -> int:
+    """Sign of fun' just left of a point."""
+    if d1 != 0.0:
+        return 1 if d1 > 0.0 else -1
+    return -1 if d2 > 0.0 else (1 if d2 < 0.0 else 0)
+
+
+def hidden_stationary_point(x0: float, g0: float, c0: float, x1: float, g1: float, c1: float):
+    """A point inside (x0, x1) where fun' may change sign although the end slopes g0, g1 do not
+    say so, else None. Model: the cubic Hermite interpolant of fun' from (g0, c0) at x0 and (g1, c1)
+    at x1 (c = fun''); when it has more sign changes than the ends imply, its interior extremum of
+    largest magnitude is returned (a sample there separates the hidden stationary points)."""
+    h = x1 - x0
+    m0, m1 = h * c0, h * c1
+    b = 3.0 * (g1 - g0) - 2.0 * m0 - m1
+    c = 2.0 * (g0 - g1) + m0 + m1
+    # p(t) = g0 + m0 t + b t^2 + c t^3, p'(t) = m0 + 2 b t + 3 c t^2
+    ts = []
+    if c != 0.0:
+        disc = b * b - 3.0 * c * m0
+        if disc >= 0.0:
+            r = math.sqrt(disc)
+            ts = [(-b - r) / (3.0 * c), (-b + r) / (3.0 * c)]
+    elif b != 0.0:
+        ts = [-m0 / (2.0 * b)]
+    ext = sorted((t, g0 + t * (m0 + t * (b + t * c))) for t in ts if 0.0 < t < 1.0)
+    if not ext:
+        return None
+    seq = [g0] + [p for _, p in ext] + [g1]
+    changes = sum(1 for u, v in zip(seq, seq[1:]) if (u < 0.0 < v) or (v < 0.0 < u))
+    implied = 1 if (g0 < 0.0 < g1) or (g1 < 0.0 < g0) else 0
+    if changes <= implied:
+        return None
+    t, _ = max(ext, key=lambda e: abs(e[1]))
+    return x0 + t * h
+
+
+def _refine_bracket(fun, lo: float, lo_v, hi: float, hi_v, ftol: float, budget: int):
+    """Local minimum inside (lo, hi) where fun'(lo) < 0 < fun'(hi): Newton on fun' from the end of
+    smaller |fun'|, safeguarded by bisection; the last Newton step is taken without evaluation
+    once its predicted decrease d1^2/(2 d2) is below ftol max(1, |value|).
+    Returns (x, value, evaluations)."""
+    x, (v, g, c) = (lo, lo_v) if abs(lo_v[1]) <= abs(hi_v[1]) else (hi, hi_v)
+    evals = 0
+    while True:
+        xn = math.nan
+        if c > 0.0:
+            xn = x - g / c
+            if lo < xn < hi and 0.5 * g * g / c <= ftol * max(1.0, abs(v)):
+                return xn, v - 0.5 * g * g / c, evals
+        if not lo < xn < hi:
+            xn = 0.5 * (lo + hi)
+        if hi - lo <= 1e-13 * max(1.0, abs(xn)) or evals >= budget:
+            return x, v, evals
+        v, g, c = fun(xn)
+        evals += 1
+        x = xn
+        if g < 0.0:
+            lo = x
+        elif g > 0.0 or c <= 0.0:  # a stationary point that is no minimum: fun' > 0 just left of it
+            hi = x
+        else:
+            return x, v, evals
+
+
+def global_minimize(fun, a: float, b: float, seeds=(), *, max_gap: float = GLOBAL_MAX_GAP,
+                    ftol: float = GLOBAL_FTOL, max_evals: int = GLOBAL_MAX_EVALS):
+    """Every local minimum of a smooth fun (value, d1, d2) on [a, b]: (minima, evaluations), minima
+    a list of (x, value) in increasing x (the global one is the smallest value).
+
+    Samples: a, b, a grid with gaps <= max_gap (b - a), and `seeds` (e.g. the previous solution's
+    minima: they only make it faster). Between neighbouring samples fun' is modelled by its cubic
+    Hermite interpolant from (fun', fun'') at both ends; where that model changes sign more often
+    than the end slopes imply, a sample at the model's extremum is added (repeatedly). Then every
+    bracket with fun' going from - to + holds a local minimum, found by safeguarded Newton
+    (_refine_bracket); an end is a minimum when fun' points into the interval there; a sample with
+    fun' = 0 is one only if fun'' > 0 (the curvature check: a maximum is never returned).
+    Assumption (checked by the brute-force tests): features narrower than the model resolves
+    between samples do not exist (the objectives are sums of three smooth spring terms)."""
+    if not b - a > 1e-12 * max(1.0, abs(a), abs(b)):
+        x = 0.5 * (a + b)
+        return [(x, fun(x)[0])], 1
+    n_grid = max(2, int(math.ceil(1.0 / max_gap)) + 1)
+    xs = [a + (b - a) * i / (n_grid - 1) for i in range(n_grid)]
+    xs[-1] = b
+    min_sep = 0.05 * max_gap * (b - a)
+    for sd in seeds:
+        if sd is not None and math.isfinite(sd):
+            sd = min(max(sd, a), b)
+            if all(abs(sd - x) > min_sep for x in xs):
+                xs.append(sd)
+    xs.sort()
+    samples = [(x, fun(x)) for x in xs]
+    evals = len(samples)
+    # split where the slope model hides stationary points
+    i = 0
+    min_width = 1e-6 * (b - a)
+    while i < len(samples) - 1 and evals < max_evals:
+        (x0, (v0, g0, c0)), (x1, (v1, g1, c1)) = samples[i], samples[i + 1]
+        xm = None
+        if x1 - x0 > min_width:
+            xm = hidden_stationary_point(x0, g0, c0, x1, g1, c1)
+        if xm is not None and x0 + 0.5 * min_width < xm < x1 - 0.5 * min_width:
+            samples.insert(i + 1, (xm, fun(xm)))
+            evals += 1
+            continue
+        i += 1
+    minima = []
+    x0, r0 = samples[0]
+    if _slope_right(r0[1], r0[2]) > 0:
+        minima.append((x0, r0[0]))
+    for (xl, rl), (xr, rr) in zip(samples, samples[1:]):
+        if xl != a and rl[1] == 0.0 and rl[2] > 0.0:
+            minima.append((xl, rl[0]))
+        if _slope_right(rl[1], rl[2]) < 0 < _slope_left(rr[1], rr[2]):
+            x, v, n = _refine_bracket(fun, xl, rl, xr, rr, ftol, max(1, max_evals - evals))
+            evals += n
+            minima.append((x, v))
+    xb, rb = samples[-1]
+    if _slope_left(rb[1], rb[2]) < 0:
+        minima.append((xb, rb[0]))
+    minima.sort()
+    return minima, evals
