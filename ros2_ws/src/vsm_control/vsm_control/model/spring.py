@@ -134,10 +134,12 @@ class SpringLaw:
     """Scalar evaluator of eq. 3.16 with precomputed constants (no checks: callers keep q in range).
 
     Constants: kappa, area, c_a, c_b, d_a, d_b, p0_a, p0_b [SI]; q_inflection (F convex below,
-    concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa)."""
+    concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa);
+    energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as a function of the force, e(F⁻¹(τ)),
+    is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³; it turns concave beyond)."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "e_a0", "e_b0", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
+                 "e_a0", "e_b0", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
 
     def __init__(self, spring: SpringParams):
         k = float(spring.kappa)
@@ -159,6 +161,29 @@ class SpringLaw:
         self._c2 = k * (k + 1.0)
         self._c3 = -k * (k + 1.0) * (k + 2.0)
         self._build_table()
+        self.energy_convex_forces = self._energy_convex_forces()
+
+    def _energy_convex_forces(self) -> tuple[float, float]:
+        """(τ_lo, τ_hi): the forces where k² = τ F'' (bisection in q on each side of F = 0)."""
+        def g(q):
+            rate, curv = self.rate_and_curvature(q)
+            return rate * rate - self.force(q) * curv
+
+        q0 = self.deflection_safe(0.0)
+        out = []
+        for end in (-self.d_a, self.d_b):
+            inside, outside = q0, q0 + (end - q0) * (1.0 - 1e-9)
+            if g(outside) > 0.0:  # convex up to the chamber end
+                out.append(self.force(outside))
+                continue
+            for _ in range(60):
+                mid = 0.5 * (inside + outside)
+                if g(mid) > 0.0:
+                    inside = mid
+                else:
+                    outside = mid
+            out.append(self.force(inside))
+        return min(out), max(out)
 
     # ---- the law at a deflection ------------------------------------------------------------
     def force(self, q: float) -> float:
@@ -175,6 +200,17 @@ class SpringLaw:
         """(A p_a, A p_b) [N]: the chamber forces c_a a^-kappa, c_b b^-kappa (F = their difference)."""
         k = self.kappa
         return self.c_a * (self.d_a + q) ** -k, self.c_b * (self.d_b - q) ** -k
+
+    def chamber_state(self, q: float) -> tuple[float, float, float, float]:
+        """(A p_a [N], A p_b [N], k = -dF/dq [N/m], e(q) [J]) at deflection q: the chamber forces
+        (F = A p_a - A p_b), the spring stiffness and the stored energy, from one pair of powers."""
+        k = self.kappa
+        a = self.d_a + q
+        b = self.d_b - q
+        fa = self.c_a * a ** -k
+        fb = self.c_b * b ** -k
+        return (fa, fb, k * (fa / a + fb / b),
+                (fa * a + fb * b - self.c_a * self.e_a0 - self.c_b * self.e_b0) / (k - 1.0))
 
     def force_and_rate(self, q: float) -> tuple[float, float]:
         """(F [N], dF/dq [N/m])."""
@@ -232,8 +268,15 @@ class SpringLaw:
             g = da + q if da + q < db - q else db - q  # gap to the nearer chamber end
             if dq * dq < PREDICT_GAP * PREDICT_GAP * g * g:
                 x = q - dq + 0.5 * dq * dq * f2 / k
-        if x is None:
-            x = self.deflection_estimate(tau)
+        if x is None:  # the Hermite table (deflection_estimate, inline: the solvers' inner loop)
+            pos = (math.asinh(tau * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
+            if 0.0 <= pos < self._tab_last:
+                j = int(pos)
+                t = pos - j
+                c0, c1, c2, c3 = self._tab_poly[j]
+                x = c0 + t * (c1 + t * (c2 + t * c3))
+            else:
+                x = self.deflection_safe(tau)
         kap = self.kappa
         mkap = -kap
         ca = self.c_a
@@ -274,7 +317,8 @@ class SpringLaw:
     def deflection_estimate(self, force: float) -> float:
         """Start value for the inverse law: q(force) [m] from the cubic Hermite table over
         u = asinh(force / scale), within ~1e-6 of the gap to the nearer chamber end (the solvers'
-        Newton passes finish it); outside the table the converged :meth:`deflection_safe`."""
+        Newton passes finish it); outside the table the converged :meth:`deflection_safe`.
+        (leg_state has this lookup inline.)"""
         pos = (math.asinh(force * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
         if 0.0 <= pos < self._tab_last:
             j = int(pos)

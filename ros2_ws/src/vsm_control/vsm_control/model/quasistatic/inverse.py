@@ -18,7 +18,7 @@ from ..params import Limits, VSMParams
 from ..stiffness import stiffness_parts_scalar
 from .limits import limit_check, limit_table, pose_violation, preload_interval, stroke_limits, vec
 from .preload import PreloadFamily
-from .results import EQUILIBRIUM_TOL, SPRING_TOL, InverseResult, array
+from .results import EQUILIBRIUM_TOL, SPRING_TOL, InverseResult, Layout, make
 from .scalar import global_minimize
 from .targets import AXIS_NAMES, TARGET_RTOL, fit_targets_unreachable, range_of, solve_stiffness_target, \
     target_reachable
@@ -28,6 +28,10 @@ GLOBAL_OBJECTIVES = ("weighted_fit", "min_energy")   # several local minima poss
 TIE_RTOL = 1e-9             # minima whose values agree to this (relative) are a tie: the larger preload wins
 _FORCE_RTOL = 1e-14         # final spring solve: |F(q_f) - τ| below this fraction of the chamber forces (~50 ulp)
 _NAN3 = (math.nan, math.nan, math.nan)
+INVERSE_ARRAYS = Layout(("pose", (2,)), ("external_torque", (2,)), ("actuator_lengths", (3,)),
+                        ("spring_deflections", (3,)), ("leg_forces", (3,)), ("leg_lengths", (3,)),
+                        ("kernel_direction", (3,)), ("stiffness_matrix", (2, 2)), ("stiffness_active", (2, 2)),
+                        ("stiffness_passive", (2, 2)), ("stiffness_eigenvalues", (2,)), ("chamber_pressures", (3, 2)))
 
 
 def _finite_or_none(value, name: str, positive: bool = False):
@@ -186,7 +190,9 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     elif objective == "weighted_fit":
         s, minima, fit_unreachable = _weighted_fit(prob, targets, s_lo, s_hi, seeds, reachable)
     elif objective == "min_energy":
-        minima = tuple(global_minimize(prob.energy, s_lo, s_hi, seeds)[0])
+        minima = tuple(global_minimize(prob.energy, s_lo, s_hi, (min(max(0.0, s_lo), s_hi), *seeds), scale=_preload_scale(laws, n),
+                                       bound=partial(_energy_bound, table, n, tp),
+                                       convex_on=partial(_energy_convex_on, laws, n, tp))[0])
         s = _global_choice(minima)
     elif objective == "min_force":
         s = _min_max_force(tp, n, s_lo, s_hi)
@@ -220,7 +226,23 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
         return (w0 * eb * eb + w1 * eg * eg, 2.0 * (w0 * eb * b1 + w1 * eg * g1),
                 2.0 * (w0 * (b1 * b1 + eb * b2) + w1 * (g1 * g1 + eg * g2)))
 
-    minima = tuple(global_minimize(fun, s_lo, s_hi, seeds)[0])
+    def bound(best):
+        """Preloads outside which Phi > best: K_vv is convex, so its tangent at any sample is a
+        lower bound; where a tangent exceeds t_v + sqrt(best / w_v), Phi exceeds best."""
+        lo, hi = -math.inf, math.inf
+        for axis, t, w in ((PITCH, t_b, w0), (ROLL, t_g, w1)):
+            if w > 0.0:
+                r = t + math.sqrt(best / w) * (1.0 + 1e-9) + 1e-12 * t
+                for x, both in samples:
+                    k, d1 = both[axis][0], both[axis][1]
+                    if d1 < 0.0:
+                        lo = max(lo, x + (r - k) / d1)
+                    elif d1 > 0.0:
+                        hi = min(hi, x + (r - k) / d1)
+        return lo, hi
+
+    minima = tuple(global_minimize(fun, s_lo, s_hi, (s_lo, s_hi, *seeds), scale=_preload_scale(prob.laws, prob.n),
+                                   bound=bound)[0])
     s = _global_choice(minima)
     ends = [both for x, both in samples if x == s_lo or x == s_hi]
     unmet = []
@@ -250,6 +272,57 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
     return s, minima, reason + " at this pose and load; best weighted fit returned"
 
 
+def _preload_scale(laws, n) -> float:
+    """Preload scale [N] over which the objectives bend most: the smallest spring force scale
+    (A (p0_a + p0_b) / 2, the chamber force at the filling pressure) over the kernel component."""
+    return min(0.5 * law.area * (law.p0_a + law.p0_b) / max(abs(ni), 1e-3) for law, ni in zip(laws, n))
+
+
+def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[float, float]:
+    """Preloads outside which the stored energy E(s) = sum e_i(τ_i(s)) exceeds `best` [J]: each
+    e_i is convex in q with its minimum e_i,min at F_i(q) = 0, so E >= e_i + sum_j≠i e_j,min and
+    e_i(q) <= best - sum_j≠i e_j,min bounds q, hence τ_i and s. The q bounds come from Newton
+    steps on e_i from the admissible deflection range inwards (monotone: they stay outside the
+    root, so the bound is conservative)."""
+    laws = table.laws
+    e_min = [law.energy(law.deflection(0.0)) for law in laws]
+    lo, hi = -math.inf, math.inf
+    for i, law in enumerate(laws):
+        ni = n[i]
+        if -1e-12 < ni < 1e-12:
+            continue
+        budget = best - (sum(e_min) - e_min[i])
+        q0 = law.deflection(0.0)
+        q_lo, _, q_hi, _ = table.bounds[i]
+        ends = []
+        for q, side in ((q_lo, -1.0), (q_hi, 1.0)):  # e'(q) = -F(q); the root lies between q0 and q
+            if (q - q0) * side > 0.0:
+                for _ in range(newton_steps):
+                    e = law.energy(q)
+                    if e <= budget:
+                        break
+                    q += (e - budget) / law.force(q)
+            ends.append(q)
+        q1, q2 = min(ends[0], q0), max(ends[1], q0)
+        t_hi, t_lo = law.force(q1), law.force(q2)  # F decreasing
+        a, b = (t_lo - tp[i]) / ni, (t_hi - tp[i]) / ni
+        if ni < 0.0:
+            a, b = b, a
+        lo, hi = max(lo, a), min(hi, b)
+    return lo, hi
+
+
+def _energy_convex_on(laws, n, tp, lo: float, hi: float) -> bool:
+    """Whether E(s) is convex on [lo, hi]: every leg's force stays where its e(τ) is convex
+    (SpringLaw.energy_convex_forces), and E is a sum of those composed with affine τ_i(s)."""
+    for law, ni, ti in zip(laws, n, tp):
+        t_lo, t_hi = law.energy_convex_forces
+        a, b = ti + lo * ni, ti + hi * ni
+        if not (t_lo <= min(a, b) and max(a, b) <= t_hi):
+            return False
+    return True
+
+
 def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:
     """argmin_s max_i |tp_i + s n_i| on [s_lo, s_hi] (convex piecewise linear: exact by candidates)."""
     cands = [s_lo, s_hi]
@@ -273,16 +346,12 @@ def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:
 def _fail_inverse(objective, beta, gamma, f, status, reason, *, targets=None, reachable=None,
                   preload_range=(math.nan, math.nan), iterations=0, n=_NAN3, lengths=_NAN3) -> InverseResult:
     nan = math.nan
-    nan3 = array(_NAN3)
-    nan22 = array((nan,) * 4, (2, 2))
-    return InverseResult(
-        success=False, status=status, reason=reason, objective=objective, pose=array((beta, gamma)),
-        external_torque=array(f), actuator_lengths=nan3, spring_deflections=nan3, leg_forces=nan3,
-        leg_lengths=array(lengths), kernel_direction=array(n), preload=nan, preload_range=tuple(preload_range),
-        stiffness_matrix=nan22, stiffness_active=nan22, stiffness_passive=nan22,
-        stiffness_eigenvalues=array((nan, nan)), chamber_pressures=array((nan,) * 6, (3, 2)), spring_energy=nan,
-        targets=dict(targets or {}), iterations=iterations, residuals={}, violations=(),
-        _reachable=dict(reachable or {}))
+    flat = [beta, gamma, f[0], f[1], *_NAN3, *_NAN3, *_NAN3, *lengths, *n]
+    arrays = INVERSE_ARRAYS.split(flat + [nan] * (INVERSE_ARRAYS.size - len(flat)))
+    return InverseResult(success=False, status=status, reason=reason, objective=objective, preload=nan,
+                         preload_range=tuple(preload_range), spring_energy=nan, targets=dict(targets or {}),
+                         iterations=iterations, residuals={}, violations=(), _reachable=dict(reachable or {}),
+                         **arrays)
 
 
 def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_range, targets, reachable, status,
@@ -297,37 +366,43 @@ def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_r
     n, tp, lengths, jac, hess, laws = prob.n, prob.tp, prob.lengths, prob.jac, prob.hess, prob.laws
     prob.legs(s)
     check, force_max, chamber_max = table.check, table.force_max, table.chamber_force_max
-    q_f, q_a, taus, ks, pressures = [], [], [], [], []
+    q_f, q_a, taus, ks, pressures = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 6
     res_spring = energy = t_b = t_g = 0.0
     within = True
-    for i, law in enumerate(laws):
+    for i in (0, 1, 2):
+        law = laws[i]
         tau_req = tp[i] + s * n[i]
         x = prob.q[i]
-        fa, fb = law.chamber_forces(x)
+        fa, fb, k, e = law.chamber_state(x)
         r = fa - fb - tau_req
-        if not -_FORCE_RTOL * (fa + fb) <= r <= _FORCE_RTOL * (fa + fb):
+        tol = _FORCE_RTOL * (fa + fb)
+        if r > tol or r < -tol:
             x = law.deflection_safe(tau_req)
-            fa, fb = law.chamber_forces(x)
+            fa, fb, k, e = law.chamber_state(x)
             r = fa - fb - tau_req
         # the state of the final pass as computed (no extrapolation)
-        a = law.d_a + x
-        b = law.d_b - x
         tau = fa - fb
         qa = lengths[i] - x
-        q_f.append(x)
-        q_a.append(qa)
-        taus.append(tau)
-        ks.append(law.kappa * (fa / a + fb / b))
-        pressures.append((fa / law.area, fb / law.area))
-        res_spring = max(res_spring, abs(r))
-        energy += (fa * a + fb * b - law.c_a * law.e_a0 - law.c_b * law.e_b0) / (law.kappa - 1.0)
+        q_f[i] = x
+        q_a[i] = qa
+        taus[i] = tau
+        ks[i] = k
+        inv_area = 1.0 / law.area
+        pressures[2 * i] = fa * inv_area
+        pressures[2 * i + 1] = fb * inv_area
+        if r < 0.0:
+            r = -r
+        if r > res_spring:
+            res_spring = r
+        energy += e
         t_b += tau * jac[i][0]
         t_g += tau * jac[i][1]
         qa_min, qa_max, qf_max = check[i]
         if not (qa_min <= qa <= qa_max and -qf_max <= x <= qf_max and -force_max <= tau <= force_max
                 and fa <= chamber_max[i] and fb <= chamber_max[i]):
             within = False
-    res_kin = max(abs(lengths[i] - q_a[i] - q_f[i]) for i in range(3))
+    res_kin = max(abs(lengths[0] - q_a[0] - q_f[0]), abs(lengths[1] - q_a[1] - q_f[1]),
+                  abs(lengths[2] - q_a[2] - q_f[2]))
     (a11, a12, a22), (p11, p12, p22) = stiffness_parts_scalar(jac, hess, taus, ks)
     k11, k12, k22 = a11 + p11, a12 + p12, a22 + p22
     mean = 0.5 * (k11 + k22)
@@ -339,8 +414,7 @@ def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_r
         residuals["target"] = (k11 if objective == "pitch_stiffness" else k22) - targets[objective]
     elif objective == "weighted_fit":
         residuals["target"] = math.hypot(k11 - targets["pitch_stiffness"], k22 - targets["roll_stiffness"])
-    violations = () if within else limit_check(table.lim, q_a, q_f, taus, [p for pp in pressures for p in pp],
-                                               table.stroke)
+    violations = () if within else limit_check(table.lim, q_a, q_f, taus, pressures, table.stroke)
     if status == "ok":
         if violations:
             status, reason = "infeasible_limits", "; ".join(violations)
@@ -354,13 +428,10 @@ def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_r
             status, reason = "no_convergence", f"stiffness target residual {residuals['target']:.3g} Nm/rad"
         elif fit_unreachable is not None:
             status, reason = "stiffness_target_unreachable", fit_unreachable
-    return InverseResult(
-        success=status == "ok", status=status, reason=reason, objective=objective, pose=array((beta, gamma)),
-        external_torque=array(f), actuator_lengths=array(q_a), spring_deflections=array(q_f),
-        leg_forces=array(taus), leg_lengths=array(lengths), kernel_direction=array(n), preload=float(s),
-        preload_range=(float(s_range[0]), float(s_range[1])),
-        stiffness_matrix=array((k11, k12, k12, k22), (2, 2)), stiffness_active=array((a11, a12, a12, a22), (2, 2)),
-        stiffness_passive=array((p11, p12, p12, p22), (2, 2)), stiffness_eigenvalues=array((e_lo, e_hi)),
-        chamber_pressures=array(pressures), spring_energy=energy, targets=targets, iterations=iterations,
-        residuals=residuals, violations=violations, preload_minima=tuple(minima), _reachable=reachable,
-        _range_source=range_source)
+    arrays = INVERSE_ARRAYS.split((beta, gamma, f[0], f[1], *q_a, *q_f, *taus, *lengths, *n, k11, k12, k12, k22,
+                                   a11, a12, a12, a22, p11, p12, p12, p22, e_lo, e_hi, *pressures))
+    arrays.update(success=status == "ok", status=status, reason=reason, objective=objective, preload=float(s),
+                  preload_range=(float(s_range[0]), float(s_range[1])), spring_energy=energy, targets=targets,
+                  iterations=iterations, residuals=residuals, violations=violations, preload_minima=tuple(minima),
+                  _reachable=reachable, _range_source=range_source)
+    return make(InverseResult, arrays)

@@ -27,7 +27,7 @@ class PreloadFamily:
     ``evals`` counts evaluations; ``hist`` (a list, when set) records kvv's (s, K, d1, d2)."""
 
     __slots__ = ("laws", "lengths", "jac", "hess", "n", "tp", "q", "k", "f2", "f3", "s_prev", "evals",
-                 "hist", "axis", "_entry")
+                 "hist", "axis", "_entry", "_both")
 
     def __init__(self, laws, lengths, jac, hess, n, tp, axis: int = PITCH):
         self.laws = laws
@@ -44,6 +44,9 @@ class PreloadFamily:
         self.hist = None
         self.s_prev = None  # first evaluation: table start
         self.select(axis)
+        # per leg (law, n_i, tp_i, j_ib², j_ig², H_i,bb, H_i,gg) for both_entries
+        self._both = tuple((law, ni, ti, j[0] * j[0], j[1] * j[1], h[0], h[2])
+                           for law, ni, ti, j, h in zip(laws, n, tp, jac, hess))
 
     def select(self, axis: int) -> None:
         """Choose the entry of K that kvv() evaluates: PITCH K_beta_beta or ROLL K_gamma_gamma
@@ -78,22 +81,33 @@ class PreloadFamily:
         return val, d1, d2
 
     def both_entries(self, s: float):
-        """((K_bb, d1, d2), (K_gg, d1, d2)) at preload s in one evaluation."""
-        self.legs(s)
+        """((K_bb, d1, d2), (K_gg, d1, d2)) at preload s in one evaluation (the legs are solved in
+        the same loop: this is the weighted fit's inner loop)."""
+        self.evals += 1
+        prev = self.s_prev
+        q, k, f2, f3 = self.q, self.k, self.f2, self.f3
         vb = b1 = b2 = vg = g1 = g2 = 0.0
-        for (jb, jg), (hbb, _, hgg), ni, ti, k, f2, f3 in zip(self.jac, self.hess, self.n, self.tp, self.k,
-                                                              self.f2, self.f3):
+        i = 0
+        for law, ni, ti, jb2, jg2, hbb, hgg in self._both:
             tau = ti + s * ni
-            dk = f2 * ni / k
-            ddk = -ni * ni * (f3 * k + f2 * f2) / (k * k * k)
-            jb2 = jb * jb
-            jg2 = jg * jg
-            vb += jb2 * k - tau * hbb
+            if prev is None:
+                qi, ki, c2, c3 = law.leg_state(tau)
+            else:
+                qi, ki, c2, c3 = law.leg_state(tau, (s - prev) * ni, q[i], k[i], f2[i])
+            q[i] = qi
+            k[i] = ki
+            f2[i] = c2
+            f3[i] = c3
+            dk = c2 * ni / ki
+            ddk = -ni * ni * (c3 * ki + c2 * c2) / (ki * ki * ki)
+            vb += jb2 * ki - tau * hbb
             b1 += jb2 * dk - ni * hbb
             b2 += jb2 * ddk
-            vg += jg2 * k - tau * hgg
+            vg += jg2 * ki - tau * hgg
             g1 += jg2 * dk - ni * hgg
             g2 += jg2 * ddk
+            i += 1
+        self.s_prev = s
         return (vb, b1, b2), (vg, g1, g2)
 
     def energy(self, s: float):

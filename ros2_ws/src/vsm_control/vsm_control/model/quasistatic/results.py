@@ -7,6 +7,7 @@ stiffness_eigenvectors / achieved.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 
@@ -26,6 +27,37 @@ def array(values, shape=None) -> np.ndarray:
         out = out.reshape(shape)
     out.setflags(write=False)
     return out
+
+
+def make(cls, values: dict):
+    """An instance of the frozen dataclass `cls` from a dict of every field, without its __init__:
+    the per-field object.__setattr__ of a frozen dataclass costs ~5 us for InverseResult's 26
+    fields (measured), a tenth of a solve; the dataclass __init__ stays the public constructor."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
+
+
+class Layout:
+    """Named array fields packed in one flat list of floats: split() gives read-only views of one
+    buffer (one numpy object instead of a dozen: the result's cost in a control loop)."""
+
+    def __init__(self, *fields_shapes):
+        self.names = tuple(name for name, _ in fields_shapes)
+        self.slices = []
+        pos = 0
+        for _, shape in fields_shapes:
+            size = int(np.prod(shape))
+            self.slices.append((pos, pos + size, shape if len(shape) > 1 else None))
+            pos += size
+        self.size = pos
+        self._pack = struct.Struct(f"={pos}d").pack
+
+    def split(self, flat) -> dict:
+        """{name: read-only array view} of the flat values (len(flat) must be self.size)."""
+        buf = np.frombuffer(self._pack(*flat), dtype=float)  # read-only (a bytes buffer); packing checks the size
+        return {name: (buf[a:b] if shape is None else buf[a:b].reshape(shape))
+                for name, (a, b, shape) in zip(self.names, self.slices)}
 
 
 def _plain(v):

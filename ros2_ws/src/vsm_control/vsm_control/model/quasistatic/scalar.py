@@ -15,8 +15,9 @@ import math
 # global_minimize: the largest gap between the initial samples, as a fraction of the interval
 GLOBAL_MAX_GAP = 0.25
 # global_minimize: Newton in a bracket stops when the predicted decrease d1^2 / (2 d2) is below
-# this fraction of max(1, |value|)
-GLOBAL_FTOL = 1e-13
+# this fraction of max(1, |value|); the last step is then taken without evaluation (its error is
+# second order in that step)
+GLOBAL_FTOL = 1e-10
 GLOBAL_MAX_EVALS = 200
 
 
@@ -185,16 +186,42 @@ def hidden_stationary_point(x0: float, g0: float, c0: float, x1: float, g1: floa
     return x0 + t * h
 
 
+def _hermite_root(x0: float, g0: float, c0: float, x1: float, g1: float, c1: float) -> float:
+    """Root in (x0, x1) of the cubic Hermite model of fun' (g = fun', c = fun'' at both ends,
+    g0 < 0 < g1): a few Newton steps on the cubic from its linear-interpolation root, kept inside
+    the interval (bisection of the model otherwise)."""
+    h = x1 - x0
+    m0, m1 = h * c0, h * c1
+    b = 3.0 * (g1 - g0) - 2.0 * m0 - m1
+    c = 2.0 * (g0 - g1) + m0 + m1
+    lo, hi = 0.0, 1.0
+    t = g0 / (g0 - g1)
+    for _ in range(8):
+        p = g0 + t * (m0 + t * (b + t * c))
+        if p < 0.0:
+            lo = t
+        else:
+            hi = t
+        dp = m0 + t * (2.0 * b + 3.0 * t * c)
+        tn = t - p / dp if dp > 0.0 else 0.5 * (lo + hi)
+        if not lo < tn < hi:
+            tn = 0.5 * (lo + hi)
+        if abs(tn - t) < 1e-12:
+            break
+        t = tn
+    return x0 + t * h
+
+
 def _refine_bracket(fun, lo: float, lo_v, hi: float, hi_v, ftol: float, budget: int):
-    """Local minimum inside (lo, hi) where fun'(lo) < 0 < fun'(hi): Newton on fun' from the end of
-    smaller |fun'|, safeguarded by bisection; the last Newton step is taken without evaluation
-    once its predicted decrease d1^2/(2 d2) is below ftol max(1, |value|).
-    Returns (x, value, evaluations)."""
+    """Local minimum inside (lo, hi) where fun'(lo) < 0 < fun'(hi): first the root of the cubic
+    Hermite model of fun' over the bracket, then Newton on fun' from the best point, safeguarded
+    by bisection; the last Newton step is taken without evaluation once its predicted decrease
+    d1^2/(2 d2) is below ftol max(1, |value|). Returns (x, value, evaluations)."""
     x, (v, g, c) = (lo, lo_v) if abs(lo_v[1]) <= abs(hi_v[1]) else (hi, hi_v)
     evals = 0
+    xn = _hermite_root(lo, lo_v[1], lo_v[2], hi, hi_v[1], hi_v[2])
     while True:
-        xn = math.nan
-        if c > 0.0:
+        if c > 0.0 and evals:
             xn = x - g / c
             if lo < xn < hi and 0.5 * g * g / c <= ftol * max(1.0, abs(v)):
                 return xn, v - 0.5 * g * g / c, evals
@@ -211,40 +238,93 @@ def _refine_bracket(fun, lo: float, lo_v, hi: float, hi_v, ftol: float, budget: 
             hi = x
         else:
             return x, v, evals
+        xn = math.nan
 
 
-def global_minimize(fun, a: float, b: float, seeds=(), *, max_gap: float = GLOBAL_MAX_GAP,
-                    ftol: float = GLOBAL_FTOL, max_evals: int = GLOBAL_MAX_EVALS):
-    """Every local minimum of a smooth fun (value, d1, d2) on [a, b]: (minima, evaluations), minima
-    a list of (x, value) in increasing x (the global one is the smallest value).
+def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, scale: float | None = None,
+                    bound=None, convex_on=None, max_gap: float = GLOBAL_MAX_GAP, ftol: float = GLOBAL_FTOL,
+                    max_evals: int = GLOBAL_MAX_EVALS):
+    """Every local minimum of a smooth fun (value, d1, d2) on [a, b] that can be the global one:
+    (minima, evaluations), minima a list of (x, value) in increasing x (the global one is the
+    smallest value).
 
-    Samples: a, b, a grid with gaps <= max_gap (b - a), and `seeds` (e.g. the previous solution's
-    minima: they only make it faster). Between neighbouring samples fun' is modelled by its cubic
-    Hermite interpolant from (fun', fun'') at both ends; where that model changes sign more often
-    than the end slopes imply, a sample at the model's extremum is added (repeatedly). Then every
-    bracket with fun' going from - to + holds a local minimum, found by safeguarded Newton
+    Samples: `seeds` (default: `center`; e.g. the previous solution's minima: they only make it faster),
+    the ends of the live interval and a grid whose gaps are at most max_gap of it in
+    u = asinh((x - center) / scale) (uniform in x without a scale): dense where the objective bends
+    (near center), sparse far out. The live interval is [a, b], or, with bound(best) (optional, from
+    the caller's structure, rigorous: an interval outside which fun > best), the part of it the
+    bound leaves, shrunk again after each grid until it stops shrinking. convex_on(lo, hi)
+    (optional, rigorous) certifies fun convex on the live interval: then no grid is needed. Between neighbouring samples fun' is modelled by its cubic Hermite
+    interpolant from (fun', fun'') at both ends; where that model changes sign more often than the
+    end slopes imply, a sample at the model's extremum is added (repeatedly). Then every bracket
+    with fun' going from - to + holds a local minimum, found by safeguarded Newton
     (_refine_bracket); an end is a minimum when fun' points into the interval there; a sample with
     fun' = 0 is one only if fun'' > 0 (the curvature check: a maximum is never returned).
-    Assumption (checked by the brute-force tests): features narrower than the model resolves
-    between samples do not exist (the objectives are sums of three smooth spring terms)."""
+    Assumption (checked by the brute-force tests): no feature narrower than the cubic model
+    resolves between samples (the objectives are sums of three smooth spring terms)."""
     if not b - a > 1e-12 * max(1.0, abs(a), abs(b)):
         x = 0.5 * (a + b)
         return [(x, fun(x)[0])], 1
-    n_grid = max(2, int(math.ceil(1.0 / max_gap)) + 1)
-    xs = [a + (b - a) * i / (n_grid - 1) for i in range(n_grid)]
-    xs[-1] = b
-    min_sep = 0.05 * max_gap * (b - a)
-    for sd in seeds:
-        if sd is not None and math.isfinite(sd):
-            sd = min(max(sd, a), b)
-            if all(abs(sd - x) > min_sep for x in xs):
-                xs.append(sd)
-    xs.sort()
-    samples = [(x, fun(x)) for x in xs]
-    evals = len(samples)
+    if scale is None:
+        def to_u(x):
+            return x
+
+        def to_x(u):
+            return u
+    else:
+        def to_u(x):
+            return math.asinh((x - center) / scale)
+
+        def to_x(u):
+            return center + scale * math.sinh(u)
+    done = {}
+
+    def sample(x):
+        if x not in done:
+            done[x] = fun(x)
+        return done[x]
+
+    for x in seeds or (min(max(center, a), b),):
+        if x is not None and math.isfinite(x):
+            sample(min(max(x, a), b))
+    lo, hi = a, b
+    if bound is not None:
+        nlo, nhi = bound(min(r[0] for r in done.values()))
+        if max(nlo, a) <= min(nhi, b):
+            lo, hi = max(nlo, a), min(nhi, b)
+    for _ in range(6):  # grid the live interval, shrink it by the bound, until it holds
+        sample(lo)
+        sample(hi)
+        if convex_on is not None and convex_on(lo, hi):
+            break
+        ulo, uhi = to_u(lo), to_u(hi)
+        gap = max_gap * (uhi - ulo)
+        us = sorted(to_u(x) for x in done if lo <= x <= hi)
+        us = [ulo] + [u for u in us if ulo < u < uhi] + [uhi]
+        for u0, u1 in zip(us, us[1:]):
+            k = int(math.ceil((u1 - u0) / gap - 1e-9))
+            for j in range(1, k):
+                sample(min(max(to_x(u0 + (u1 - u0) * j / k), a), b))
+        if bound is None or len(done) >= max_evals:
+            break
+        best = min(r[0] for r in done.values())
+        nlo, nhi = bound(best)
+        nlo, nhi = max(nlo, a), min(nhi, b)
+        if not nlo <= nhi:  # rounding at the incumbent: keep the last interval
+            break
+        shrunk = (nhi - nlo) < 0.5 * (hi - lo)
+        lo, hi = max(lo, nlo), min(hi, nhi)
+        if not shrunk:
+            break
+    samples = sorted(done.items())
+    # the samples that matter: those in [lo, hi] and the nearest one outside on each side
+    i0 = max(0, next(i for i, (x, _) in enumerate(samples) if x >= lo) - 1)
+    i1 = min(len(samples), max(i for i, (x, _) in enumerate(samples) if x <= hi) + 2)
+    samples = samples[i0:i1]
+    evals = len(done)
     # split where the slope model hides stationary points
     i = 0
-    min_width = 1e-6 * (b - a)
+    min_width = 1e-6 * (hi - lo)
     while i < len(samples) - 1 and evals < max_evals:
         (x0, (v0, g0, c0)), (x1, (v1, g1, c1)) = samples[i], samples[i + 1]
         xm = None
@@ -257,17 +337,19 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, max_gap: float = GLOBA
         i += 1
     minima = []
     x0, r0 = samples[0]
-    if _slope_right(r0[1], r0[2]) > 0:
+    if x0 == a and _slope_right(r0[1], r0[2]) > 0:
         minima.append((x0, r0[0]))
-    for (xl, rl), (xr, rr) in zip(samples, samples[1:]):
-        if xl != a and rl[1] == 0.0 and rl[2] > 0.0:
+    for k, ((xl, rl), (xr, rr)) in enumerate(zip(samples, samples[1:])):
+        if k > 0 and rl[1] == 0.0 and rl[2] > 0.0:
             minima.append((xl, rl[0]))
         if _slope_right(rl[1], rl[2]) < 0 < _slope_left(rr[1], rr[2]):
             x, v, n = _refine_bracket(fun, xl, rl, xr, rr, ftol, max(1, max_evals - evals))
             evals += n
             minima.append((x, v))
     xb, rb = samples[-1]
-    if _slope_left(rb[1], rb[2]) < 0:
+    if xb == b and _slope_left(rb[1], rb[2]) < 0:
         minima.append((xb, rb[0]))
+    if not minima:  # only reachable through max_evals: the best sample
+        minima.append(min(((x, r[0]) for x, r in samples), key=lambda m: m[1]))
     minima.sort()
     return minima, evals
