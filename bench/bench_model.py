@@ -1,5 +1,6 @@
 """Benchmark of the VSM model library (issue 3): K evaluation, forward solve, inverse solve with a
-stiffness target, a whole gait cycle; and the thesis's way (scipy least_squares over the unknowns
+stiffness target, the globally solved objectives cold and warm (issue 14: inverse_weighted_fit_*,
+inverse_min_energy_*, every other objective cold), a whole gait cycle; and the thesis's way (scipy least_squares over the unknowns
 with numeric Jacobians, Alg. 2 / Alg. 5) on the same cases, with the ratio.
 
 Run: python bench/runner.py model   (cwd = repo root, PYTHONPATH includes ros2_ws/src/vsm_control)
@@ -124,6 +125,66 @@ def _cycler(items):
     return lambda: next(it)
 
 
+def _global_objectives(params, cases) -> dict:
+    """Cold and warm solves of the objectives with several local minima (issue #14): the weighted
+    fit to 800 / 900 Nm/rad (the demo's targets) on the cases, and the demo's stance (201 points,
+    load scale 0.064, the controller's 90 % limits); every other objective cold beside them."""
+    from dataclasses import replace
+
+    out = {}
+    fit = {"pitch_stiffness": 800.0, "roll_stiffness": 900.0}
+    args = [(c[0], c[1]) for c in cases]
+    nxt = _cycler(args)
+
+    def cold():
+        pose, load = nxt()
+        return quasistatic.solve_inverse(params, pose, load, "weighted_fit", **fit).actuator_lengths
+
+    t = wall_cpu_calls(cold, REPEATS)
+    out["inverse_weighted_fit_cold_us_median"], out["inverse_weighted_fit_cold_us_p99"] = t["median_us"], t["p99_us"]
+    out["inverse_weighted_fit_cold_cpu_us_median"] = t["cpu_median_us"]
+    out["inverse_weighted_fit_cold_cpu_us_p99"] = t["cpu_p99_us"]
+    prev = [quasistatic.solve_inverse(params, pose, load, "weighted_fit", **fit) for pose, load in args]
+    nxt_w = _cycler(list(zip(args, prev)))
+
+    def warm():
+        # control-loop style: warm start from the previous solution, slightly moved pose
+        (pose, load), last = nxt_w()
+        return quasistatic.solve_inverse(params, (pose[0] + 2e-3, pose[1]), load, "weighted_fit", warm_start=last,
+                                         report_range=False, **fit).actuator_lengths
+
+    t = time_calls(warm, REPEATS)
+    out["inverse_weighted_fit_warm_us_median"], out["inverse_weighted_fit_warm_us_p99"] = t["median_us"], t["p99_us"]
+    out["inverse_weighted_fit_evaluations_median"] = float(statistics.median(r.iterations for r in prev))
+    out["inverse_weighted_fit_evaluations_max"] = max(r.iterations for r in prev)
+    # the demo's stance
+    lim = replace(params.limits, max_leg_force=0.9 * params.limits.max_leg_force,
+                  max_chamber_pressure=0.9 * params.limits.max_chamber_pressure)
+    profile = gait.load_stance_profile()
+    _, pitch, torque = profile.sample(201)
+    stance = [((b, 0.0), (t * profile.body_mass * 0.064, 0.0)) for b, t in zip(pitch, torque)]
+    nxt_d = _cycler(stance)
+
+    def demo():
+        pose, load = nxt_d()
+        return quasistatic.solve_inverse(params, pose, load, "weighted_fit", limits=lim, **fit).actuator_lengths
+
+    t = time_calls(demo, REPEATS // 2)
+    out["inverse_weighted_fit_demo_cold_us_median"] = t["median_us"]
+    out["inverse_weighted_fit_demo_cold_us_p99"] = t["p99_us"]
+    for objective, kw in (("min_force", {}), ("preload", {"preload": 50.0}), ("roll_stiffness", None)):
+        nxt_o = _cycler(cases)
+
+        def solve(objective=objective, kw=kw):
+            pose, load, target, res = nxt_o()
+            extra = kw if kw is not None else {"roll_stiffness": float(res.stiffness_matrix[1, 1])}
+            return quasistatic.solve_inverse(params, pose, load, objective, report_range=False, **extra).actuator_lengths
+
+        t = time_calls(solve, REPEATS // 2)
+        out[f"inverse_{objective}_us_median"], out[f"inverse_{objective}_us_p99"] = t["median_us"], t["p99_us"]
+    return out
+
+
 def run() -> dict:
     params = load_params()
     rng = np.random.default_rng(20240611)
@@ -229,6 +290,7 @@ def run() -> dict:
     iters = [quasistatic.solve_inverse(params, *a[:2], "pitch_stiffness", pitch_stiffness=a[2]).iterations
              for a in i_args]
     out["inverse_evaluations_median"] = float(statistics.median(iters))
+    out.update(_global_objectives(params, cases))
 
     # --- whole gait cycle (thesis 4.6): 51 stance points, warm-started, weighted fit 800/900 Nm/rad
     profile = gait.load_stance_profile()

@@ -41,6 +41,16 @@ spring:
   #   F(q_f) = A [p0_a (V0_a / (A (d_a + q_f)))^kappa - p0_b (V0_b / (A (d_b - q_f)))^kappa],
   #   d_a = V0_a / A, d_b = V0_b / A. Positive F = the leg pushes; q_f > 0 = spring extended.
   # With p0_a = p0_b = p0 and V0_a = V0_b = A d0 this is eq. 3.17, c0 = p0 A d0^kappa.
+  # The keys below are the common values of the three legs' springs. Optional per-leg overrides
+  # (the real springs differ: filling pressure per chamber, dead volume), exactly 3 entries in leg
+  # order, each with any of chamber_a: {p0, V0}, chamber_b: {p0, V0}, area, d0 (kappa is common);
+  # a key a leg does not give keeps the common value (a leg changing area or d0 without V0 keeps
+  # the common dead volume V0 - area d0); limits derived from a spring (stroke fraction of d0,
+  # pressure check) are per leg:
+  #   legs:
+  #     - {chamber_a: {p0: 1.02e5}, chamber_b: {p0: 1.01e5, V0: 1.1e-5}}   # leg 1
+  #     - {}                                                                 # leg 2: the common spring
+  #     - {chamber_a: {V0: 1.08e-5}}                                         # leg 3
   kappa: 1.4                     # heat-capacity ratio of air [-] (thesis 3.4)
   area: 7.0685834705770345e-4    # piston area pi/4 * 0.03^2 [m^2] (thesis 4.1). Purchased cylinder is a Landefeld SQ 32/15 (32 mm bore?): to be measured on the rig.
   d0: 0.015                      # half stroke = chamber length at q_f = 0 [m] (thesis 4.6/5: 0.015 m). To be measured on the rig.
@@ -80,3 +90,15 @@ load_unit:
   limits:
     actuator_length_fraction: [0.85, 1.25]  # of the zero-pose leg length, as the VSM legs
     max_leg_force: 500.0                    # [N] same 1200 N drives, structure rated for 500 N (thesis App. C)
+
+# Optional sensor calibration, written by `./vsm calibrate` (absent = ideal sensors). Parsed into
+# vsm_control.model.calibration.SensorCalibration (VSMParams.calibration):
+#   calibration:
+#     force_offset: [o1, o2, o3, o4, o5]  # [N] 3 VSM leg load cells, then the 2 load-unit legs: raw = gain * true + offset
+#     force_gain: [g1, g2, g3, g4, g5]    # [-]
+#     angle_offset: [pitch, roll]         # [rad] raw = true + offset
+#     seal_friction: [F1, F2, F3]         # [N] Coulomb friction of each leg's piston (identified)
+#     # anything else under calibration (std, residuals, source, date) is kept as metadata, not interpreted
+# The simulator's truth files also carry a top-level `imperfections:` section (seal_friction,
+# force_offset, force_gain, angle_offset, encoder_offset); the model accepts and ignores it (the
+# controller and driver never read the truth).

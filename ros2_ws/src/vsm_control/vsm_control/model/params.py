@@ -22,7 +22,6 @@ then the installed share directory, then the repository's ``config/``).
 from __future__ import annotations
 
 import copy
-import math
 import os
 from dataclasses import dataclass, field
 from functools import cached_property

@@ -135,11 +135,12 @@ class SpringLaw:
 
     Constants: kappa, area, c_a, c_b, d_a, d_b, p0_a, p0_b [SI]; q_inflection (F convex below,
     concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa);
-    energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as a function of the force, e(F⁻¹(τ)),
+    q_zero_force: the deflection with F = 0 [m] and energy_min = e(q_zero_force) <= 0 [J] (the
+    minimum of the energy, convex in q); energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as a function of the force, e(F⁻¹(τ)),
     is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³; it turns concave beyond)."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "e_a0", "e_b0", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
+                 "e_a0", "e_b0", "q_zero_force", "energy_min", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
 
     def __init__(self, spring: SpringParams):
         k = float(spring.kappa)
@@ -161,6 +162,8 @@ class SpringLaw:
         self._c2 = k * (k + 1.0)
         self._c3 = -k * (k + 1.0) * (k + 2.0)
         self._build_table()
+        self.q_zero_force = self.deflection_safe(0.0)
+        self.energy_min = self.energy(self.q_zero_force)
         self.energy_convex_forces = self._energy_convex_forces()
 
     def _energy_convex_forces(self) -> tuple[float, float]:
@@ -169,7 +172,7 @@ class SpringLaw:
             rate, curv = self.rate_and_curvature(q)
             return rate * rate - self.force(q) * curv
 
-        q0 = self.deflection_safe(0.0)
+        q0 = self.q_zero_force
         out = []
         for end in (-self.d_a, self.d_b):
             inside, outside = q0, q0 + (end - q0) * (1.0 - 1e-9)

@@ -203,7 +203,7 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
             reason = f"preload {s:.6g} N outside the admissible range [{s_lo:.6g}, {s_hi:.6g}] N"
             s = min(max(s, s_lo), s_hi)
     iterations = prob.evals
-    src = (laws, lengths, jac, hess, n, tp, s_lo, s_hi)
+    src = (laws, lengths, jac, hess, n, tp, s_lo, s_hi)  # for the lazy reachable_range
     return finish_inverse(table, objective, beta, gamma, f, prob, s, (s_lo, s_hi), targets, reachable, status,
                           reason, iterations, partial(range_of, src) if report_range else None, fit_unreachable,
                           minima)
@@ -285,14 +285,14 @@ def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[flo
     steps on e_i from the admissible deflection range inwards (monotone: they stay outside the
     root, so the bound is conservative)."""
     laws = table.laws
-    e_min = [law.energy(law.deflection(0.0)) for law in laws]
+    e_sum = sum(law.energy_min for law in laws)
     lo, hi = -math.inf, math.inf
     for i, law in enumerate(laws):
         ni = n[i]
         if -1e-12 < ni < 1e-12:
             continue
-        budget = best - (sum(e_min) - e_min[i])
-        q0 = law.deflection(0.0)
+        budget = best - (e_sum - law.energy_min)
+        q0 = law.q_zero_force
         q_lo, _, q_hi, _ = table.bounds[i]
         ends = []
         for q, side in ((q_lo, -1.0), (q_hi, 1.0)):  # e'(q) = -F(q); the root lies between q0 and q

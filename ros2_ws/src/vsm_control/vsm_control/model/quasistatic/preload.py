@@ -43,10 +43,8 @@ class PreloadFamily:
         self.f3 = [0.0, 0.0, 0.0]
         self.hist = None
         self.s_prev = None  # first evaluation: table start
-        self.select(axis)
-        # per leg (law, n_i, tp_i, j_ib², j_ig², H_i,bb, H_i,gg) for both_entries
-        self._both = tuple((law, ni, ti, j[0] * j[0], j[1] * j[1], h[0], h[2])
-                           for law, ni, ti, j, h in zip(laws, n, tp, jac, hess))
+        self.axis = axis
+        self._entry = self._both = None  # per-leg constants, built on first use (kvv, both_entries)
 
     def select(self, axis: int) -> None:
         """Choose the entry of K that kvv() evaluates: PITCH K_beta_beta or ROLL K_gamma_gamma
@@ -55,9 +53,12 @@ class PreloadFamily:
         self._entry = tuple((j[axis] * j[axis], h[2 * axis]) for j, h in zip(self.jac, self.hess))
 
     def legs(self, s: float) -> None:
-        """Solve every leg at preload s (SpringLaw.leg_state from the previous state)."""
-        self.evals += 1
+        """Solve every leg at preload s (SpringLaw.leg_state from the previous state; nothing to do
+        when s is the last evaluation's preload)."""
         prev = self.s_prev
+        if s == prev:
+            return
+        self.evals += 1
         q, k, f2, f3, n, tp = self.q, self.k, self.f2, self.f3, self.n, self.tp
         for i, law in enumerate(self.laws):
             ni = n[i]
@@ -70,6 +71,9 @@ class PreloadFamily:
     def kvv(self, s: float):
         """(K_vv, dK_vv/ds, d2K_vv/ds2) at preload s for the selected axis [Nm/rad, Nm/(rad N),
         Nm/(rad N²)]; appended to ``hist`` when that is a list."""
+        if self._entry is None:
+            self.select(self.axis)
+        self.evals += s == self.s_prev  # an evaluation even when the legs are already solved there
         self.legs(s)
         val = d1 = d2 = 0.0
         for (j2, h), ni, ti, k, f2, f3 in zip(self._entry, self.n, self.tp, self.k, self.f2, self.f3):
@@ -83,6 +87,9 @@ class PreloadFamily:
     def both_entries(self, s: float):
         """((K_bb, d1, d2), (K_gg, d1, d2)) at preload s in one evaluation (the legs are solved in
         the same loop: this is the weighted fit's inner loop)."""
+        if self._both is None:  # per leg (law, n_i, tp_i, j_ib², j_ig², H_i,bb, H_i,gg)
+            self._both = tuple((law, ni, ti, j[0] * j[0], j[1] * j[1], h[0], h[2])
+                               for law, ni, ti, j, h in zip(self.laws, self.n, self.tp, self.jac, self.hess))
         self.evals += 1
         prev = self.s_prev
         q, k, f2, f3 = self.q, self.k, self.f2, self.f3
@@ -112,6 +119,7 @@ class PreloadFamily:
 
     def energy(self, s: float):
         """(E, dE/ds, d2E/ds2) of the stored spring energy [J, J/N, J/N²]."""
+        self.evals += s == self.s_prev
         self.legs(s)
         e = d1 = d2 = 0.0
         for law, ni, ti, q, k, f2 in zip(self.laws, self.n, self.tp, self.q, self.k, self.f2):

@@ -90,7 +90,21 @@ class _Result:
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class InverseResult(_Result):
+class _Solution(_Result):
+    """The fields every solver reports: success, status, reason; the configuration (SI units)."""
+
+    success: bool
+    status: str
+    reason: str
+    pose: np.ndarray
+    external_torque: np.ndarray
+    actuator_lengths: np.ndarray
+    spring_deflections: np.ndarray
+    leg_forces: np.ndarray
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class InverseResult(_Solution):
     """Solution of the inverse quasi-static problem (see vsm_control.model.quasistatic).
 
     success, status ('ok' or a failure code), reason (text, '' when ok), objective;
@@ -109,15 +123,7 @@ class InverseResult(_Result):
     compares its branch's entry with the global one and passes the preload it keeps as 'preload'.
     """
 
-    success: bool
-    status: str
-    reason: str
     objective: str
-    pose: np.ndarray
-    external_torque: np.ndarray
-    actuator_lengths: np.ndarray
-    spring_deflections: np.ndarray
-    leg_forces: np.ndarray
     leg_lengths: np.ndarray
     kernel_direction: np.ndarray
     preload: float
@@ -183,7 +189,7 @@ class InverseResult(_Result):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class ForwardResult(_Result):
+class ForwardResult(_Solution):
     """Solution of the forward quasi-static problem (Alg. 2).
 
     success, status, reason; pose [rad]; external_torque f [Nm] (input); actuator_lengths q_a
@@ -192,14 +198,6 @@ class ForwardResult(_Result):
     steps); residual |J†ᵀτ - f| [Nm]; residuals; violations.
     """
 
-    success: bool
-    status: str
-    reason: str
-    pose: np.ndarray
-    external_torque: np.ndarray
-    actuator_lengths: np.ndarray
-    spring_deflections: np.ndarray
-    leg_forces: np.ndarray
     leg_lengths: np.ndarray
     stiffness_matrix: np.ndarray
     stiffness_eigenvalues: np.ndarray
@@ -213,21 +211,13 @@ class ForwardResult(_Result):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class ForwardFullResult(_Result):
+class ForwardFullResult(_Solution):
     """Solution of the full forward problem (Alg. 3): pose from l = q_a + q_f, load f = J†ᵀ τ(q_f).
 
     success, status, reason; pose [rad]; external_torque f [Nm]; actuator_lengths, spring_deflections
     (inputs) [m]; leg_forces [N]; iterations; residual rms leg-length mismatch [m]; residuals.
     """
 
-    success: bool
-    status: str
-    reason: str
-    pose: np.ndarray
-    external_torque: np.ndarray
-    actuator_lengths: np.ndarray
-    spring_deflections: np.ndarray
-    leg_forces: np.ndarray
     iterations: int
     residual: float
     residuals: dict

@@ -10,6 +10,7 @@ Every `fun` returns (value, d1, d2): the value and its first and second derivati
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 # global_minimize: the largest gap between the initial samples, as a fraction of the interval
@@ -265,84 +266,87 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
     if not b - a > 1e-12 * max(1.0, abs(a), abs(b)):
         x = 0.5 * (a + b)
         return [(x, fun(x)[0])], 1
-    if scale is None:
-        def to_u(x):
-            return x
+    inv = 0.0 if scale is None else 1.0 / scale
+    asinh, sinh = math.asinh, math.sinh
 
-        def to_x(u):
-            return u
-    else:
-        def to_u(x):
-            return math.asinh((x - center) / scale)
+    def to_u(x):
+        return x if scale is None else asinh((x - center) * inv)
 
-        def to_x(u):
-            return center + scale * math.sinh(u)
     done = {}
-
-    def sample(x):
-        if x not in done:
-            done[x] = fun(x)
-        return done[x]
-
-    for x in seeds or (min(max(center, a), b),):
-        if x is not None and math.isfinite(x):
-            sample(min(max(x, a), b))
+    for x in seeds or (center,):
+        if x is not None and x - x == 0.0:
+            x = a if x < a else (b if x > b else x)
+            if x not in done:
+                done[x] = fun(x)
     lo, hi = a, b
+    if convex_on is not None and convex_on(a, b):
+        bound = None  # convex on the whole interval: nothing to prune
     if bound is not None:
         nlo, nhi = bound(min(r[0] for r in done.values()))
         if max(nlo, a) <= min(nhi, b):
             lo, hi = max(nlo, a), min(nhi, b)
     for _ in range(6):  # grid the live interval, shrink it by the bound, until it holds
-        sample(lo)
-        sample(hi)
+        for x in (lo, hi):
+            if x not in done:
+                done[x] = fun(x)
         if convex_on is not None and convex_on(lo, hi):
             break
         ulo, uhi = to_u(lo), to_u(hi)
         gap = max_gap * (uhi - ulo)
-        us = sorted(to_u(x) for x in done if lo <= x <= hi)
-        us = [ulo] + [u for u in us if ulo < u < uhi] + [uhi]
-        for u0, u1 in zip(us, us[1:]):
+        us = sorted(to_u(x) for x in done if lo < x < hi)
+        u0 = ulo
+        for u1 in (*us, uhi):
             k = int(math.ceil((u1 - u0) / gap - 1e-9))
             for j in range(1, k):
-                sample(min(max(to_x(u0 + (u1 - u0) * j / k), a), b))
+                u = u0 + (u1 - u0) * j / k
+                x = u if scale is None else center + scale * sinh(u)
+                x = a if x < a else (b if x > b else x)
+                if x not in done:
+                    done[x] = fun(x)
+            u0 = u1
         if bound is None or len(done) >= max_evals:
             break
-        best = min(r[0] for r in done.values())
-        nlo, nhi = bound(best)
+        nlo, nhi = bound(min(r[0] for r in done.values()))
         nlo, nhi = max(nlo, a), min(nhi, b)
-        if not nlo <= nhi:  # rounding at the incumbent: keep the last interval
+        if not nlo <= nhi or (nhi - nlo) >= 0.5 * (hi - lo):  # holds (or rounding at the incumbent)
             break
-        shrunk = (nhi - nlo) < 0.5 * (hi - lo)
         lo, hi = max(lo, nlo), min(hi, nhi)
-        if not shrunk:
-            break
-    samples = sorted(done.items())
+    xs = sorted(done)
     # the samples that matter: those in [lo, hi] and the nearest one outside on each side
-    i0 = max(0, next(i for i, (x, _) in enumerate(samples) if x >= lo) - 1)
-    i1 = min(len(samples), max(i for i, (x, _) in enumerate(samples) if x <= hi) + 2)
-    samples = samples[i0:i1]
+    i0 = max(0, bisect.bisect_left(xs, lo) - 1)
+    i1 = min(len(xs), bisect.bisect_right(xs, hi) + 1)
+    samples = [(x, done[x]) for x in xs[i0:i1]]
     evals = len(done)
     # split where the slope model hides stationary points
     i = 0
     min_width = 1e-6 * (hi - lo)
     while i < len(samples) - 1 and evals < max_evals:
-        (x0, (v0, g0, c0)), (x1, (v1, g1, c1)) = samples[i], samples[i + 1]
-        xm = None
-        if x1 - x0 > min_width:
+        (x0, (_, g0, c0)), (x1, (_, g1, c1)) = samples[i], samples[i + 1]
+        h = x1 - x0
+        # quick exclusion: the Hermite basis bounds the slope model by the end values
+        # -+ (4/27) h |fun''| terms; a model that cannot change sign needs no closer look
+        if g0 > 0.0 and g1 > 0.0:
+            quiet = min(g0, g1) > 0.1481481481481482 * h * (max(0.0, -c0) + max(0.0, c1))
+        elif g0 < 0.0 and g1 < 0.0:
+            quiet = max(g0, g1) < -0.1481481481481482 * h * (max(0.0, c0) + max(0.0, -c1))
+        else:
+            quiet = False
+        if not quiet and h > min_width:
             xm = hidden_stationary_point(x0, g0, c0, x1, g1, c1)
-        if xm is not None and x0 + 0.5 * min_width < xm < x1 - 0.5 * min_width:
-            samples.insert(i + 1, (xm, fun(xm)))
-            evals += 1
-            continue
+            if xm is not None and x0 + 0.5 * min_width < xm < x1 - 0.5 * min_width:
+                samples.insert(i + 1, (xm, fun(xm)))
+                evals += 1
+                continue
         i += 1
     minima = []
     x0, r0 = samples[0]
     if x0 == a and _slope_right(r0[1], r0[2]) > 0:
         minima.append((x0, r0[0]))
     for k, ((xl, rl), (xr, rr)) in enumerate(zip(samples, samples[1:])):
-        if k > 0 and rl[1] == 0.0 and rl[2] > 0.0:
+        gl, gr = rl[1], rr[1]
+        if k > 0 and gl == 0.0 and rl[2] > 0.0:
             minima.append((xl, rl[0]))
-        if _slope_right(rl[1], rl[2]) < 0 < _slope_left(rr[1], rr[2]):
+        if (gl < 0.0 or (gl == 0.0 and rl[2] < 0.0)) and (gr > 0.0 or (gr == 0.0 and rr[2] < 0.0)):
             x, v, n = _refine_bracket(fun, xl, rl, xr, rr, ftol, max(1, max_evals - evals))
             evals += n
             minima.append((x, v))
