@@ -230,15 +230,20 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
         """Preloads outside which Phi > best: K_vv is convex, so its tangent at any sample is a
         lower bound; where a tangent exceeds t_v + sqrt(best / w_v), Phi exceeds best."""
         lo, hi = -math.inf, math.inf
+        root = math.sqrt(best) * (1.0 + 1e-9)
         for axis, t, w in ((PITCH, t_b, w0), (ROLL, t_g, w1)):
             if w > 0.0:
-                r = t + math.sqrt(best / w) * (1.0 + 1e-9) + 1e-12 * t
+                r = t + root / math.sqrt(w) + 1e-12 * t
                 for x, both in samples:
-                    k, d1 = both[axis][0], both[axis][1]
+                    k, d1, _ = both[axis]
                     if d1 < 0.0:
-                        lo = max(lo, x + (r - k) / d1)
+                        c = x + (r - k) / d1
+                        if c > lo:
+                            lo = c
                     elif d1 > 0.0:
-                        hi = min(hi, x + (r - k) / d1)
+                        c = x + (r - k) / d1
+                        if c < hi:
+                            hi = c
         return lo, hi
 
     minima = tuple(global_minimize(fun, s_lo, s_hi, (s_lo, s_hi, *seeds), scale=_preload_scale(prob.laws, prob.n),

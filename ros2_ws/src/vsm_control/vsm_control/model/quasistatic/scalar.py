@@ -268,45 +268,53 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
         return [(x, fun(x)[0])], 1
     inv = 0.0 if scale is None else 1.0 / scale
     asinh, sinh = math.asinh, math.sinh
-
-    def to_u(x):
-        return x if scale is None else asinh((x - center) * inv)
-
     done = {}
+    best = math.inf
     for x in seeds or (center,):
         if x is not None and x - x == 0.0:
             x = a if x < a else (b if x > b else x)
             if x not in done:
-                done[x] = fun(x)
+                r = done[x] = fun(x)
+                if r[0] < best:
+                    best = r[0]
     lo, hi = a, b
     if convex_on is not None and convex_on(a, b):
         bound = None  # convex on the whole interval: nothing to prune
     if bound is not None:
-        nlo, nhi = bound(min(r[0] for r in done.values()))
+        nlo, nhi = bound(best)
         if max(nlo, a) <= min(nhi, b):
             lo, hi = max(nlo, a), min(nhi, b)
     for _ in range(6):  # grid the live interval, shrink it by the bound, until it holds
         for x in (lo, hi):
             if x not in done:
-                done[x] = fun(x)
+                r = done[x] = fun(x)
+                if r[0] < best:
+                    best = r[0]
         if convex_on is not None and convex_on(lo, hi):
             break
-        ulo, uhi = to_u(lo), to_u(hi)
+        if scale is None:
+            ulo, uhi = lo, hi
+            us = sorted(x for x in done if lo < x < hi)
+        else:
+            ulo, uhi = asinh((lo - center) * inv), asinh((hi - center) * inv)
+            us = sorted(asinh((x - center) * inv) for x in done if lo < x < hi)
         gap = max_gap * (uhi - ulo)
-        us = sorted(to_u(x) for x in done if lo < x < hi)
         u0 = ulo
-        for u1 in (*us, uhi):
+        us.append(uhi)
+        for u1 in us:
             k = int(math.ceil((u1 - u0) / gap - 1e-9))
             for j in range(1, k):
                 u = u0 + (u1 - u0) * j / k
                 x = u if scale is None else center + scale * sinh(u)
                 x = a if x < a else (b if x > b else x)
                 if x not in done:
-                    done[x] = fun(x)
+                    r = done[x] = fun(x)
+                    if r[0] < best:
+                        best = r[0]
             u0 = u1
         if bound is None or len(done) >= max_evals:
             break
-        nlo, nhi = bound(min(r[0] for r in done.values()))
+        nlo, nhi = bound(best)
         nlo, nhi = max(nlo, a), min(nhi, b)
         if not nlo <= nhi or (nhi - nlo) >= 0.5 * (hi - lo):  # holds (or rounding at the incumbent)
             break
