@@ -30,6 +30,9 @@ _NEWTON_MAX_ITER = 60
 PREDICT_GAP = 0.02
 # leg_state: Newton acceptance |step| <= this fraction of the gap (remaining error ~1e-12 of it)
 LEG_TOL = 1e-6
+_PREDICT_GAP2 = PREDICT_GAP * PREDICT_GAP
+_LEG_TOL2 = LEG_TOL * LEG_TOL
+_asinh = math.asinh
 
 
 @dataclass(frozen=True)
@@ -269,10 +272,10 @@ class SpringLaw:
         if dtau is not None:
             dq = dtau / k
             g = da + q if da + q < db - q else db - q  # gap to the nearer chamber end
-            if dq * dq < PREDICT_GAP * PREDICT_GAP * g * g:
+            if dq * dq < _PREDICT_GAP2 * g * g:
                 x = q - dq + 0.5 * dq * dq * f2 / k
         if x is None:  # the Hermite table (deflection_estimate, inline: the solvers' inner loop)
-            pos = (math.asinh(tau * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
+            pos = (_asinh(tau * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
             if 0.0 <= pos < self._tab_last:
                 j = int(pos)
                 t = pos - j
@@ -284,7 +287,7 @@ class SpringLaw:
         mkap = -kap
         ca = self.c_a
         cb = self.c_b
-        tol2 = LEG_TOL * LEG_TOL
+        tol2 = _LEG_TOL2
         for _ in range(8):
             a = da + x
             b = db - x
