@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from model_cases import rig
-from vsm_control.config import config_path, load_yaml
+from vsm_control.controller.logic import ControllerConfig
 from vsm_control.model import gait as G
 from vsm_control.model import quasistatic as Q
 from vsm_control.model.gait import offline_limits
@@ -105,8 +105,7 @@ def test_neutral_pose_warm_start_at_the_maximum():
 
 
 def _controller_limits(p):
-    ros = load_yaml(config_path("ros/controller.yaml"))["/**"]["ros__parameters"]
-    m = float(ros["limit_margin"])
+    m = ControllerConfig().limit_margin        # the controller's planning margin (its default, 0.9)
     return replace(p.limits, max_leg_force=m * p.limits.max_leg_force,
                    max_chamber_pressure=m * p.limits.max_chamber_pressure)
 

@@ -14,7 +14,8 @@ import yaml
 
 from vsm_control.config import ConfigError, config_path, load_yaml
 from vsm_control.model.params import load_params
-from vsm_sim.truth import (Imperfections, TruthRanges, load_truth, load_truth_ranges, random_truth, truth_from_dict,
+from vsm_sim.truth import (Imperfections, TruthRanges, leg_springs, load_truth, load_truth_ranges, random_truth,
+                           truth_from_dict,
                            write_truth)
 
 MODERATE = Path(__file__).resolve().parents[1] / "config" / "truth_moderate.yaml"
@@ -90,17 +91,13 @@ def test_bad_rig_part_is_refused_by_the_model_loader_naming_file_and_field(rig_y
 
 
 def test_per_leg_spring_entries_are_never_silently_ignored(rig_yaml):
-    """`spring.legs` needs a model with per-leg springs (VSMParams.springs): loaded into them where
-    the model has them (each leg's own p0), refused with the field name where it has not."""
+    """`spring.legs` of a truth file reaches the simulated rig: each leg its own p0."""
     data = copy.deepcopy(rig_yaml)
     legs = [{"chamber_a": {"p0": 1.0e5 + 2.0e3 * i}, "chamber_b": {"p0": 1.0e5}} for i in range(3)]
     data["spring"]["legs"] = legs
-    if hasattr(load_params(), "springs"):
-        springs = truth_from_dict(data).params.springs
-        assert [s.p0_a for s in springs] == [1.0e5, 1.02e5, 1.04e5]
-    else:
-        with pytest.raises(ConfigError, match="spring.legs"):
-            truth_from_dict(data)
+    springs = truth_from_dict(data).params.springs
+    assert [s.p0_a for s in springs] == [1.0e5, 1.02e5, 1.04e5]
+    assert [s.p0_a for s in leg_springs(truth_from_dict(data).params)] == [1.0e5, 1.02e5, 1.04e5]
 
 
 def _assert_within(truth_data: dict, base: dict, ranges: TruthRanges) -> None:

@@ -4,7 +4,10 @@
 the sensor models and the simulated devices' count conversion through a fixed script.
 `data/ideal_rig_golden.npz` is its output recorded with the code of commit ee6d760 (before truth
 files; the sim.yaml loaders were then imported from vsm_sim.physics); the test replays the script on
-today's code and demands equality to the bit (np.array_equal, no tolerance). Re-record (only for an
+today's code and demands equality to the bit (np.array_equal, no tolerance) for everything the
+simulator computes itself. The quasi-static rig's states come from the model's forward solver
+(vsm_control.model.quasistatic), whose arithmetic was reorganised since (the package split, per-leg
+springs): those agree within QUASISTATIC_TOL, far below any physical resolution. Re-record (only for an
 intended change of the ideal rig's arithmetic, and say so in the commit):
 
     python ros2_ws/src/vsm_sim/test/test_truth_ideal_identity.py --write ros2_ws/src/vsm_sim/test/data/ideal_rig_golden.npz
@@ -29,6 +32,8 @@ from vsm_sim.sensors import RigSensors
 GOLDEN = Path(__file__).parent / "data" / "ideal_rig_golden.npz"
 DT = 0.002
 STEPS = 150
+# [m, rad, N] the model's reorganised forward solve against ee6d760's: round-off level (8e-13 seen)
+QUASISTATIC_TOL = 1e-10
 
 
 def _dynamic_run(sim) -> dict[str, np.ndarray]:
@@ -101,13 +106,18 @@ def ideal_scenario() -> dict[str, np.ndarray]:
 
 def test_ideal_rig_is_bit_identical_to_the_recorded_one():
     """Every recorded array equal to the bit: dynamic rig states (150 steps, adiabatic and thermal),
-    seeded sensor readings, quasi-static states, device counts."""
+    seeded sensor readings, device counts; the quasi-static states (the model's solve) within
+    QUASISTATIC_TOL."""
     golden = np.load(GOLDEN)
     now = ideal_scenario()
     assert set(golden.files) == set(now)
     for name, value in now.items():
         assert value.shape == golden[name].shape, name
-        assert np.array_equal(value, golden[name]), f"{name}: max diff {np.max(np.abs(value - golden[name]))}"
+        diff = np.max(np.abs(value - golden[name]))
+        if name == "quasistatic":
+            assert diff <= QUASISTATIC_TOL, f"{name}: max diff {diff}"
+        else:
+            assert np.array_equal(value, golden[name]), f"{name}: max diff {diff}"
     # the scenario is not trivial: the rig moved and carried load
     assert np.ptp(now["dynamic_state"][:, 0]) > 1e-4 and np.max(np.abs(now["dynamic_state"][:, 10:13])) > 1.0
 

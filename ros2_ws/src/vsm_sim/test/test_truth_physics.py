@@ -4,7 +4,7 @@ the seal friction's force hysteresis of width 2F."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,16 +23,8 @@ DT = 0.002
 RK4_LIMIT = 2.78       # |lambda h| of RK4's stability region on the axes
 
 
-@dataclass(frozen=True, eq=False)
-class PerLegParams(VSMParams):
-    """VSMParams carrying one spring per leg (as the model's per-leg springs will)."""
-
-    springs: tuple = ()
-
-
-def _per_leg_params(springs) -> PerLegParams:
-    p = load_params()
-    return PerLegParams(**{**{f.name: getattr(p, f.name) for f in fields(VSMParams)}, "springs": tuple(springs)})
+def _per_leg_params(springs) -> VSMParams:
+    return replace(load_params(), springs=tuple(springs))
 
 
 def _leg_springs():

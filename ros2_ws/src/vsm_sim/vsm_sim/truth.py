@@ -111,15 +111,8 @@ class Truth:
 
 
 def leg_springs(params) -> tuple:
-    """The spring of each VSM leg: `params.springs` (per-leg springs) where the parameters have them,
-    else the one `params.spring` in all three legs."""
-    springs = getattr(params, "springs", None)
-    if springs is None:
-        return (params.spring,) * N_LEGS
-    springs = tuple(springs)
-    if len(springs) != N_LEGS:
-        raise ValueError(f"params.springs: expected {N_LEGS} springs, got {len(springs)}")
-    return springs
+    """The spring of each VSM leg (the model's per-leg springs, `spring.legs` of the rig.yaml format)."""
+    return tuple(params.springs)
 
 
 def truth_from_dict(data: Mapping, source: Path | None = None) -> Truth:
@@ -129,10 +122,6 @@ def truth_from_dict(data: Mapping, source: Path | None = None) -> Truth:
     data = dict(data)
     imperfections = Imperfections.from_mapping(data.pop(IMPERFECTIONS_KEY, None))
     params = params_from_dict(data, source=source)
-    spring = data.get("spring")
-    if isinstance(spring, Mapping) and spring.get("legs") is not None and getattr(params, "springs", None) is None:
-        # spring.legs without a model that reads it would silently simulate one spring for all legs
-        raise ConfigError("spring.legs: per-leg springs are not supported by this vsm_control.model")
     return Truth(params=params, imperfections=imperfections, source=source)
 
 
