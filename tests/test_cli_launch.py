@@ -43,8 +43,7 @@ def test_sim_launch_autostart_and_cli_verbs(cli):
     try:
         launch.wait_output(r"vsm_driver active: drives enabled", START_TIMEOUT)
         # The daemon discovers the nodes within seconds, as a user sees it too.
-        cli.wait(lambda: "active" in cli.ros2("lifecycle", "get", "/vsm_driver", check=False).stdout, 20.0,
-                 "ros2 lifecycle get /vsm_driver: active")
+        cli.ros2_until("lifecycle", "get", "/vsm_driver", expect="active", timeout=20.0)
         assert "vsm_control controller" in cli.ros2("pkg", "executables", "vsm_control").stdout
         # The documented way to let the ankle follow a setpoint: free the control unit, then set.
         cli.ros2("topic", "pub", "--once", "-w", "1", "/vsm/load_command", "vsm_interfaces/msg/LoadCommand", FREE_ANKLE)
@@ -90,10 +89,9 @@ def test_lifecycle_by_hand_in_a_namespace(cli):
                     "use_robot_state_publisher:=false")
     try:
         launch.wait_output(r"vsm_sim rig ready", START_TIMEOUT)
-        cli.wait(lambda: "unconfigured" in cli.ros2("lifecycle", "get", "/rig1/vsm_driver", check=False).stdout,
-                 START_TIMEOUT, "the namespaced driver, unconfigured")
-        assert "Transitioning successful" in cli.ros2("lifecycle", "set", "/rig1/vsm_driver", "configure").stdout
-        assert "Transitioning successful" in cli.ros2("lifecycle", "set", "/rig1/vsm_driver", "activate").stdout
+        cli.ros2_until("lifecycle", "get", "/rig1/vsm_driver", expect="unconfigured", timeout=START_TIMEOUT)
+        cli.ros2_until("lifecycle", "set", "/rig1/vsm_driver", "configure", expect="Transitioning successful")
+        cli.ros2_until("lifecycle", "set", "/rig1/vsm_driver", "activate", expect="Transitioning successful")
         assert "active" in cli.ros2("lifecycle", "get", "/rig1/vsm_driver").stdout
         topics = cli.ros2("topic", "list").stdout.split()
         for name in ("/rig1/vsm/rig_state", "/rig1/vsm/controller_state", "/rig1/joint_states", "/diagnostics"):

@@ -47,6 +47,14 @@ class CliDomain:
             raise AssertionError(f"ros2 {' '.join(args)} -> rc {proc.returncode}:\n{proc.stdout}")
         return proc
 
+    def ros2_until(self, *args: str, expect: str, timeout: float = CLI_TIMEOUT) -> str:
+        """`ros2 <args>` repeated until its output contains `expect` (the daemon discovers nodes
+        within seconds, and a verb run before that answers "Node not found", as a user sees too)."""
+        out = []
+        self.wait(lambda: out.append(self.ros2(*args, check=False).stdout) or expect in out[-1], timeout,
+                  f"`ros2 {' '.join(args)}` to print {expect!r} (last: {out[-1][-300:] if out else ''})")
+        return out[-1]
+
     def field(self, topic: str, field: str, *extra: str, timeout: float = CLI_TIMEOUT) -> str:
         """One value of `topic` as `ros2 topic echo --once --field` prints it."""
         out = self.ros2("topic", "echo", "--once", "--field", field, *extra, topic, timeout=timeout).stdout

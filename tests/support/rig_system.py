@@ -33,9 +33,12 @@ SERVICE_TIMEOUT = 20.0      # [s]
 
 
 class RigSystem(Node):
-    def __init__(self, log_dir: Path):
+    def __init__(self, log_dir: Path, truth: Path | None = None, rig_params: Path | None = None):
+        """`truth`: the simulated rig's own true parameters (vsm_sim truth file; None: ideal);
+        `rig_params`: the rig parameters driver and controller use (None: config/rig.yaml)."""
         super().__init__("vsm_integration_test")
         self.log_dir = log_dir
+        self.truth, self.rig_params = truth, rig_params
         self.port = free_port()
         self.rig_state: RigState | None = None
         self.controller_state: ControllerState | None = None
@@ -53,12 +56,15 @@ class RigSystem(Node):
         self.lifecycle = LifecycleClient(self, spin=self.spin)
         self.recover_client = self.create_client(Trigger, topics.RECOVER)
         self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
-        self.rig = rig_process(log_dir, self.port, ros=True)
+        self.rig = rig_process(log_dir, self.port, ros=True, truth=truth)
         self.driver = self._driver_process()
-        self.controller = controller_process(log_dir)
+        self.controller = self._controller_process()
 
     def _driver_process(self):
-        return remote_rig_driver_process(self.log_dir, self.port)
+        return remote_rig_driver_process(self.log_dir, self.port, rig_params=self.rig_params)
+
+    def _controller_process(self):
+        return controller_process(self.log_dir, rig_params=self.rig_params)
 
     def _on_controller_state(self, msg: ControllerState) -> None:
         self.controller_state = msg
@@ -177,7 +183,7 @@ class RigSystem(Node):
 
     def start_controller(self) -> None:
         if self.controller.proc is not None:
-            self.controller = controller_process(self.log_dir)
+            self.controller = self._controller_process()
         # A ControllerState from the new process means its participant and ours have matched, so a
         # setpoint published now reaches it.
         self.controller_state = None

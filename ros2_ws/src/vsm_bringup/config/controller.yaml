@@ -1,9 +1,9 @@
 # ROS parameters of the controller node (ros2 run vsm_control controller --ros-args --params-file ...).
-# Units SI. Rig geometry, springs and limits come from config/rig.yaml (parameter rig_config).
+# Units SI. Rig geometry, springs and limits come from config/rig.yaml (parameter rig_params).
 # Keyed /** so the file applies to the node under any name or namespace (-r __ns:=/rig1).
 /**:
   ros__parameters:
-    rig_config: ""              # empty: the installed config/rig.yaml
+    rig_params: ""              # empty: rig.yaml from $VSM_CONFIG_DIR or the installed config
     objective: auto             # auto | pitch_stiffness | roll_stiffness | weighted_fit | min_energy | min_force
     no_target_objective: min_energy
     command_rate: 100.0         # [Hz] control steps (solve + ActuatorCommand)

@@ -47,11 +47,14 @@ def _pick_port(context):
 
 def generate_launch_description():
     port = LaunchConfiguration("port")
+    # The rig is the hardware: a Ctrl-C of the launch must not cut its power before the driver has
+    # disabled the drives, so it ignores SIGINT and stops on the SIGTERM launch sends after
+    # sigterm_timeout.
     rig = ExecuteProcess(
         name="vsm_sim_rig",
         cmd=[ExecutableInPackage("rig", "vsm_sim"), "--serve", ["127.0.0.1:", port], "--model", "dynamic",
-             "--sensor-noise", "--ros"],
-        output="screen", emulate_tty=True)
+             "--sensor-noise", "--ros", "--ignore-sigint", "--truth", LaunchConfiguration("truth")],
+        output="screen", emulate_tty=True, sigterm_timeout="3")
     driver = ls.driver_node({"interface": "remote", "channel": ["ws://127.0.0.1:", port, "/"],
                              "cycle_period": BRIDGE_CYCLE_PERIOD})
     controller = ls.controller_node()
@@ -65,6 +68,9 @@ def generate_launch_description():
         *ls.common_arguments("driver_sim.yaml", autostart_default="true"),
         DeclareLaunchArgument("port", default_value="0",
                               description="TCP port of the simulated rig's CAN bridge on 127.0.0.1 (0: a free one)"),
+        DeclareLaunchArgument("truth", default_value="",
+                              description="the simulated rig's own true parameters and imperfections (a vsm_sim truth "
+                                          "file, e.g. share/vsm_sim/config/truth_moderate.yaml); empty: the ideal rig"),
         OpaqueFunction(function=_pick_port),
         rig, driver, controller, *ls.robot_state_publisher(),
         RegisterEventHandler(OnProcessIO(target_action=rig, on_stdout=configure_when_ready),

@@ -31,6 +31,8 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     ap.add_argument("--model", default="dynamic", choices=("quasistatic", "dynamic"),
                     help="simulated rig model (default dynamic: vsm_sim.physics)")
     ap.add_argument("--sensor-noise", action="store_true", help="the sensor models of vsm_sim's sim.yaml")
+    ap.add_argument("--truth", default=None, metavar="PATH",
+                    help="the simulated rig's true parameters and imperfections (vsm_sim truth file; default: ideal)")
     ap.add_argument("--channel", default=None,
                     help="virtual channel name (default: one of this process, vsm_rig_<pid>)")
     return ap.parse_args(argv), ros_args
@@ -38,16 +40,13 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
 
 def main(argv: list[str] | None = None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
-    from vsm_sim.devices import SimRig          # the far end of the wire
-    from vsm_sim.rig import build_model
+    from vsm_sim.rig import make_sim_rig        # the far end of the wire
+    from vsm_sim.truth import ideal_truth, load_truth
 
     channel = args.channel or f"vsm_rig_{os.getpid()}"
     cfg = load_bus_config().with_overrides(interface="virtual", channel=channel)
-    sensors = None
-    if args.sensor_noise:
-        from vsm_sim.sensors import RigSensors
-        sensors = RigSensors.from_file()
-    rig = SimRig(cfg, build_model(args.model), bus=can.Bus(interface="virtual", channel=channel), sensors=sensors)
+    truth = load_truth(args.truth) if args.truth else ideal_truth()
+    rig = make_sim_rig(cfg, can.Bus(interface="virtual", channel=channel), args.model, truth, args.sensor_noise)
     rig.start()
     print(f"[rig_with_driver] simulated rig ({args.model}) on virtual:{channel}", file=sys.stderr, flush=True)
     try:

@@ -88,10 +88,16 @@ class ManagedProcess:
         self.stop(signal.SIGKILL, timeout=5)
 
 
-def driver_process(log_dir: Path, params_file: str = "driver_sim.yaml", extra: list[str] = ()) -> ManagedProcess:
+def _rig_params_args(rig_params: str | os.PathLike | None) -> list[str]:
+    """The nodes' rig_params override: a rig.yaml-format file (e.g. a calibrated one), else none."""
+    return [] if rig_params is None else ["-p", f"rig_params:={Path(rig_params).resolve()}"]
+
+
+def driver_process(log_dir: Path, params_file: str = "driver_sim.yaml", extra: list[str] = (),
+                   rig_params: str | os.PathLike | None = None) -> ManagedProcess:
     return ManagedProcess("driver", [executable("vsm_control", "driver"), "--ros-args",
-                                     "--params-file", ros_params_file(params_file), *extra],
-                          log_dir / "driver.log")
+                                     "--params-file", ros_params_file(params_file), *_rig_params_args(rig_params),
+                                     *extra], log_dir / "driver.log")
 
 
 def free_port() -> int:
@@ -101,34 +107,44 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def rig_process(log_dir: Path, port: int, ros: bool = False) -> ManagedProcess:
+def _truth_args(truth: str | os.PathLike | None) -> list[str]:
+    return [] if truth is None else ["--truth", str(Path(truth).resolve())]
+
+
+def rig_process(log_dir: Path, port: int, ros: bool = False, truth: str | os.PathLike | None = None) -> ManagedProcess:
     """The simulated rig as its own process: `vsm_sim rig --serve 127.0.0.1:PORT` (dynamic model,
     sensor noise) behind simulated CANopen devices, hosting a python-can-remote bridge on loopback;
-    with `ros` its InjectFault service is up too."""
+    with `ros` its InjectFault service is up too; `truth`: the rig's own true parameters (vsm_sim
+    truth file; default the ideal rig of config/rig.yaml)."""
     return ManagedProcess("rig", [executable("vsm_sim", "rig"), "--serve", f"127.0.0.1:{port}", "--model", "dynamic",
-                                  "--sensor-noise", *(["--ros"] if ros else [])], log_dir / "rig.log")
+                                  "--sensor-noise", *_truth_args(truth), *(["--ros"] if ros else [])],
+                          log_dir / "rig.log")
 
 
-def remote_rig_driver_process(log_dir: Path, port: int) -> ManagedProcess:
+def remote_rig_driver_process(log_dir: Path, port: int, rig_params: str | os.PathLike | None = None) -> ManagedProcess:
     """The driver on the rig process's bridge (interface=remote: the code path of socketcan on the
-    rig, only the interface differs), at BRIDGE_CYCLE_PERIOD."""
+    rig, only the interface differs), at BRIDGE_CYCLE_PERIOD; `rig_params` as driver_process."""
     return driver_process(log_dir, "driver_sim.yaml", [
         "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
-        "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"])
+        "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"], rig_params=rig_params)
 
 
-def rig_with_driver_process(log_dir: Path, extra: list[str] = ()) -> ManagedProcess:
+def rig_with_driver_process(log_dir: Path, extra: list[str] = (), truth: str | os.PathLike | None = None,
+                            rig_params: str | os.PathLike | None = None) -> ManagedProcess:
     """The simulated rig (dynamic model, sensor noise) and the driver in one process on the
     in-process virtual bus at config/can_bus.yaml's cycle (vsm_bringup.rig_with_driver)."""
     return ManagedProcess("driver", [executable("vsm_bringup", "rig_with_driver"), "--model", "dynamic",
-                                     "--sensor-noise", "--ros-args", "--params-file", ros_params_file("driver_sim.yaml"),
-                                     "-p", "cycle_period:=0.0", *extra], log_dir / "driver.log")  # 0: can_bus.yaml's
+                                     "--sensor-noise", *_truth_args(truth), "--ros-args",
+                                     "--params-file", ros_params_file("driver_sim.yaml"),
+                                     "-p", "cycle_period:=0.0",          # 0: can_bus.yaml's (the bus is in-process)
+                                     *_rig_params_args(rig_params), *extra], log_dir / "driver.log")
 
 
-def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = ()) -> ManagedProcess:
+def controller_process(log_dir: Path, params_file: str = "controller.yaml", extra: list[str] = (),
+                       rig_params: str | os.PathLike | None = None) -> ManagedProcess:
     return ManagedProcess("controller", [executable("vsm_control", "controller"), "--ros-args",
-                                         "--params-file", ros_params_file(params_file), *extra],
-                          log_dir / "controller.log")
+                                         "--params-file", ros_params_file(params_file), *_rig_params_args(rig_params),
+                                         *extra], log_dir / "controller.log")
 
 
 class NodeSpinner:

@@ -14,7 +14,7 @@ uint8 STATUS_RIG_FAULT = 7           # the driver reports a fault; commands are 
 # one never replaces it; its reason stays in last_rejection.
 
 std_msgs/Header header
-StiffnessSetpoint setpoint           # the setpoint in force (the last valid one; empty before the first)
+StiffnessSetpoint setpoint           # the setpoint in force (the last valid one; pose NaN before the first)
 uint8 status                         # STATUS_*
 string status_text                   # human-readable reason
 string last_rejection                # reason of the most recent rejected setpoint ('' = none so far)

@@ -50,6 +50,16 @@ def build_model(name: str, params=None, truth: Truth | None = None):
     raise ValueError(f"unknown rig model {name!r} (quasistatic | dynamic)")
 
 
+def make_sim_rig(cfg, bus, model: str, truth: Truth, sensor_noise: bool) -> SimRig:
+    """The simulated devices on `bus` (python-can, configured by `cfg`) fed by rig model `model`
+    of `truth`, with sim.yaml's sensor models when `sensor_noise` (not started)."""
+    sensors = None
+    if sensor_noise:
+        from .sensors import RigSensors
+        sensors = RigSensors.from_file()
+    return SimRig(cfg, build_model(model, truth=truth), bus=bus, sensors=sensors, imperfections=truth.imperfections)
+
+
 def start_remote_server(host: str, port: int, channel: str):
     """A python-can-remote websocket bridge in this process, serving the virtual channel `channel`."""
     from can_remote import RemoteServer
@@ -75,6 +85,9 @@ def parse_args(argv):
                     help="host a python-can-remote bridge (e.g. 127.0.0.1:54701) and join it in-process")
     ap.add_argument("--ros", action="store_true",
                     help="also start the ROS node vsm_sim_rig with the fault-injection service (tests)")
+    ap.add_argument("--ignore-sigint", action="store_true",
+                    help="keep running on SIGINT (stop on SIGTERM only), as rig hardware keeps its power when "
+                         "a Ctrl-C stops a launch: the driver then disables the drives on a live bus")
     return ap.parse_args(argv)
 
 
@@ -82,7 +95,7 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         truth = load_truth(args.truth) if args.truth else ideal_truth()
-        model = build_model(args.model, truth=truth)
+        build_model(args.model, truth=truth)            # refuses a truth the model cannot simulate
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"vsm_sim rig: {exc}", file=sys.stderr)
         return 2
@@ -98,15 +111,11 @@ def main(argv=None) -> int:
                                        ("bitrate", args.bitrate)) if v}
         cfg = cfg.with_overrides(**overrides) if overrides else cfg
         where = f"{cfg.interface} {cfg.channel}"
-    sensors = None
-    if args.sensor_noise:
-        from .sensors import RigSensors
-        sensors = RigSensors.from_file()
-    rig = SimRig(cfg, model, bus=can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate),
-                 sensors=sensors, imperfections=truth.imperfections)
+    rig = make_sim_rig(cfg, can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate),
+                       args.model, truth, args.sensor_noise)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, signal.SIG_IGN if args.ignore_sigint else (lambda *_: stop.set()))
     rig.start()
     ros_node = None
     if args.ros:

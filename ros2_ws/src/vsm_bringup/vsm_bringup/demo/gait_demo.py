@@ -161,7 +161,7 @@ def demo_load_scale(params, profile, phases, margin: float) -> float:
 def run(args) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    params = load_params()
+    params = load_params(args.params)
     profile = gait.load_stance_profile()
     scale = demo_load_scale(params, profile, args.phases, args.margin)
     pct_grid, pitch_grid, torque_grid = profile.sample(201)
@@ -174,9 +174,12 @@ def run(args) -> int:
     logs = out / "logs"
     if args.rig == "process":
         port = free_port()
-        processes = [rig_process(logs, port), remote_rig_driver_process(logs, port), controller_process(logs)]
+        processes = [rig_process(logs, port, truth=args.truth),
+                     remote_rig_driver_process(logs, port, rig_params=args.params),
+                     controller_process(logs, rig_params=args.params)]
     else:
-        processes = [rig_with_driver_process(logs), controller_process(logs)]
+        processes = [rig_with_driver_process(logs, truth=args.truth, rig_params=args.params),
+                     controller_process(logs, rig_params=args.params)]
     rclpy.init()
     node = DemoNode()
     recorder = None
@@ -271,6 +274,12 @@ def main(argv=None) -> int:
     parser.add_argument("--phases", nargs="+", default=["predefined_stiffness", "energy_optimal"],
                         choices=sorted(PHASE_OBJECTIVES))
     parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
+    parser.add_argument("--truth", default=None, metavar="PATH",
+                        help="the simulated rig's own true parameters and imperfections (a vsm_sim truth file, e.g. "
+                             "ros2_ws/src/vsm_sim/config/truth_moderate.yaml); default: the ideal rig of config/rig.yaml")
+    parser.add_argument("--params", default=None, metavar="PATH",
+                        help="rig parameters the driver, the controller and the demo use (config/rig.yaml format, "
+                             "e.g. the output of ./vsm calibrate); default: config/rig.yaml")
     parser.add_argument("--rig", choices=("process", "in-driver"), default="process",
                         help="simulated rig as its own process behind a loopback CAN bridge (default, 4 ms "
                              "cycle) or beside the driver in one process on the virtual bus (2 ms cycle, "

@@ -47,8 +47,10 @@ def _float_param(description: str, lo: float, hi: float, read_only: bool = False
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(topics.CONTROLLER_NODE, **kwargs)
-        self.declare_parameter("rig_config", "", ParameterDescriptor(
-            description="rig parameter YAML (empty: the installed config/rig.yaml)", read_only=True))
+        self.declare_parameter("rig_params", "", ParameterDescriptor(
+            description="rig parameter YAML in the config/rig.yaml format (e.g. a calibrated one from "
+                        "`./vsm calibrate`); empty: rig.yaml from $VSM_CONFIG_DIR or the installed config",
+            read_only=True))
         self.declare_parameter("objective", "auto", ParameterDescriptor(
             description=f"default preload objective, one of {list(CONFIG_OBJECTIVES)}; auto: the setpoint's "
                         "stiffness targets decide (both: weighted_fit, one: that axis, none: no_target_objective)"))
@@ -70,7 +72,7 @@ class ControllerNode(Node):
             "a StiffnessSetpoint stamped longer ago than this, or this far in the future, is rejected [s]",
             0.01, 10.0))
 
-        config_path = self.get_parameter("rig_config").value or None
+        config_path = self.get_parameter("rig_params").value or None
         self.params = load_params(config_path)
         weights = tuple(float(w) for w in self.get_parameter("stiffness_weights").value)
         self.logic = StiffnessController(self.params, ControllerConfig(
@@ -185,7 +187,10 @@ class ControllerNode(Node):
         msg.status_text = text
         msg.last_rejection = self._last_rejection
         msg.setpoints_rejected = self._rejections
-        if sp is not None:
+        if sp is None:      # no setpoint in force yet: NaN, never a pose of 0 that looks like one
+            msg.setpoint.pitch = msg.setpoint.roll = math.nan
+            msg.setpoint.pitch_stiffness = msg.setpoint.roll_stiffness = math.nan
+        else:
             msg.setpoint.pitch, msg.setpoint.roll = float(sp.pitch), float(sp.roll)
             msg.setpoint.pitch_stiffness, msg.setpoint.roll_stiffness = float(sp.pitch_stiffness), float(sp.roll_stiffness)
             msg.setpoint.feedforward_torque = [float(v) for v in sp.feedforward_torque]

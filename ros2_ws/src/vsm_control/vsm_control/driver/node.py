@@ -100,7 +100,9 @@ class DriverNode(LifecycleNode):
             lo=0.0, hi=10.0))
         self.declare_parameter("bus_config", "", _descriptor("bus YAML; empty: the installed config/can_bus.yaml"))
         self.declare_parameter("driver_config", "", _descriptor("driver limits YAML; empty: config/driver.yaml"))
-        self.declare_parameter("rig_config", "", _descriptor("rig parameter YAML; empty: config/rig.yaml"))
+        self.declare_parameter("rig_params", "", _descriptor(
+            "rig parameter YAML in the config/rig.yaml format (e.g. a calibrated one from `./vsm calibrate`); "
+            "empty: rig.yaml from $VSM_CONFIG_DIR or the installed config"))
         self.declare_parameter("rig_state_rate", 0.0, _descriptor(
             "RigState and joint_states rate [Hz]; 0: config/driver.yaml", lo=0.0, hi=500.0))
         self.declare_parameter("diagnostics_rate", 0.0, _descriptor(
@@ -148,7 +150,7 @@ class DriverNode(LifecycleNode):
         try:
             cfg = self._bus_config()
             where = f"{cfg.interface}:{cfg.channel}"
-            params = load_params(p("rig_config").value or None)
+            params = load_params(p("rig_params").value or None)
             self.limits = load_safety_limits(p("driver_config").value or None, params)
             self.session = DriverSession.open(cfg, self.limits)    # refuses an overloaded configuration
         except CONFIGURE_ERRORS as exc:
