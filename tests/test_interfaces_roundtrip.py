@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 
 from support.message_fill import filled, message_types
 from support.ros_process import python_module, start_process, stop_process, wait_for
-from vsm_interfaces.srv import InjectFault, SolveInverse
+from vsm_interfaces.srv import InjectFault, SetFixture, SolveInverse, Tare
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 DISCOVERY_TIMEOUT_S = 20.0  # DDS discovery of a new process takes 0-3 s here; generous for a loaded CI
@@ -40,7 +40,7 @@ def _spin(node):
 def test_all_message_types_are_covered():
     names = {cls.__name__ for cls in message_types("vsm_interfaces.msg")}
     assert {"StiffnessSetpoint", "ActuatorCommand", "LoadCommand", "RigState",
-            "ControllerState", "DriveState"} <= names
+            "ControllerState", "DriveState", "StiffnessEstimate"} <= names
 
 
 @pytest.mark.parametrize("cls", message_types("vsm_interfaces.msg"), ids=lambda c: c.__name__)
@@ -91,3 +91,23 @@ def test_inject_fault_service_round_trip(ros_node):
     answer = future.result()
     assert answer.success and answer.handle == 7
     assert answer.message == "drive_fault|vsm_leg_2|7.0|True"
+
+
+def test_tare_service_round_trip(ros_node):
+    client = ros_node.create_client(Tare, "/roundtrip/tare")
+    wait_for(lambda: client.service_is_ready(), DISCOVERY_TIMEOUT_S, _spin(ros_node), "echo service")
+    future = client.call_async(Tare.Request(samples=200, forces=True, angles=True))
+    wait_for(future.done, DISCOVERY_TIMEOUT_S, _spin(ros_node), "service answer")
+    answer = future.result()
+    assert answer.success and answer.samples == 200 and answer.message == "echo"
+    assert list(answer.force_offsets) == [200.0, 200.5, 201.0, 201.5, 202.0]
+    assert list(answer.angle_offsets) == [-0.2, 2e-3] and list(answer.angle_std) == [1e-4, 2e-4]
+
+
+def test_set_fixture_service_round_trip(ros_node):
+    client = ros_node.create_client(SetFixture, "/roundtrip/set_fixture")
+    wait_for(lambda: client.service_is_ready(), DISCOVERY_TIMEOUT_S, _spin(ros_node), "echo service")
+    future = client.call_async(SetFixture.Request(vent_springs=True, detach_load_unit=False, pin_ankle=True))
+    wait_for(future.done, DISCOVERY_TIMEOUT_S, _spin(ros_node), "service answer")
+    answer = future.result()
+    assert answer.success and answer.message == "True|False|True"

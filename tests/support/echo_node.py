@@ -11,7 +11,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 
 from support.message_fill import message_types
-from vsm_interfaces.srv import InjectFault, SolveInverse
+from vsm_interfaces.srv import InjectFault, SetFixture, SolveInverse, Tare
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -26,12 +26,29 @@ class EchoNode(Node):
                 cls, f"/roundtrip/{cls.__name__}", lambda msg, pub=pub: pub.publish(msg), QOS))
         self.create_service(SolveInverse, "/roundtrip/solve_inverse", self._solve)
         self.create_service(InjectFault, "/roundtrip/inject_fault", self._inject)
+        self.create_service(Tare, "/roundtrip/tare", self._tare)
+        self.create_service(SetFixture, "/roundtrip/set_fixture", self._fixture)
         print("echo node ready", flush=True)
 
     def _inject(self, request, response):
         response.success = True
         response.message = f"{request.fault}|{request.target}|{request.value}|{request.persistent}"
         response.handle = int(request.value)
+        return response
+
+    def _tare(self, request, response):
+        response.success = request.forces and request.angles
+        response.samples = request.samples
+        response.force_offsets = [request.samples + 0.5 * i for i in range(5)]
+        response.force_std = [0.1 * i for i in range(5)]
+        response.angle_offsets = [-1e-3 * request.samples, 2e-3]
+        response.angle_std = [1e-4, 2e-4]
+        response.message = "echo"
+        return response
+
+    def _fixture(self, request, response):
+        response.success = True
+        response.message = f"{request.vent_springs}|{request.detach_load_unit}|{request.pin_ankle}"
         return response
 
     def _solve(self, request, response):

@@ -12,8 +12,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DriveState.msg"
   "msg/RigState.msg"
   "msg/ControllerState.msg"
+  "msg/StiffnessEstimate.msg"
   "srv/SolveInverse.srv"
   "srv/InjectFault.srv"
+  "srv/Tare.srv"
+  "srv/SetFixture.srv"
   DEPENDENCIES std_msgs
 )
 

@@ -25,9 +25,12 @@ RIG_STATE = "vsm/rig_state"                    # vsm_interfaces/RigState        
 CONTROLLER_STATE = "vsm/controller_state"      # vsm_interfaces/ControllerState   controller -> all
 JOINT_STATES = "joint_states"                  # sensor_msgs/JointState           driver -> robot_state_publisher
 DIAGNOSTICS = "/diagnostics"                   # diagnostic_msgs/DiagnosticArray  driver -> aggregator
+STIFFNESS_ESTIMATE = "vsm/stiffness_estimate"  # vsm_interfaces/StiffnessEstimate live K identified on the rig
 
 # ---- services --------------------------------------------------------------------------------------
 RECOVER = "vsm/recover"                        # std_srvs/Trigger                 driver
+HOME = "vsm/home"                              # std_srvs/Trigger                 driver: home the incremental drives
+TARE = "vsm/tare"                              # vsm_interfaces/Tare              driver: sensor offsets in the tare state
 SOLVE_INVERSE = "vsm/solve_inverse"            # vsm_interfaces/SolveInverse      controller
 
 # ---- node names ------------------------------------------------------------------------------------

@@ -6,6 +6,13 @@ uint8 BUS_OK = 1
 uint8 BUS_WARNING = 2               # e.g. missed feedback in recent cycles
 uint8 BUS_FAULT = 3                 # heartbeat loss, EMCY, error frames, bus-off: drives quick-stopped
 
+# load_unit_mode: what the control unit does now (LoadCommand.MODE_*; after activate and recover it
+# holds the ankle: MODE_OFF, until a LoadCommand says otherwise).
+uint8 LOAD_UNIT_HOLD = 0            # its legs hold their positions (and with them the end-effector)
+uint8 LOAD_UNIT_TORQUE = 1
+uint8 LOAD_UNIT_LEG_POSITION = 2
+uint8 LOAD_UNIT_LEG_FORCE = 3
+
 std_msgs/Header header
 float64[3] actuator_positions       # VSM spindle positions q_a [m]
 float64[3] actuator_velocities      # [m/s]
@@ -23,3 +30,7 @@ bool enabled                        # drives in OPERATION ENABLED and following 
 bool holding                        # true when the command watchdog holds the last position
 uint64 cycle_counter                # SYNC cycles since activate
 float64 cycle_complete_fraction     # fraction of recent cycles with complete feedback [0..1]
+uint8 load_unit_mode                # LOAD_UNIT_*
+bool[5] homed                       # per drive (3 VSM, 2 load unit): its position is referenced (homed, or an absolute encoder)
+string command_authority            # the source that holds the actuators' command authority ('' = none)
+uint32 commands_rejected            # commands refused since activate (malformed, stale, beyond a limit, not the authority)

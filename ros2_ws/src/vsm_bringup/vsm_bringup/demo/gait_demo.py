@@ -48,6 +48,10 @@ PHASE_OBJECTIVES = {"predefined_stiffness": StiffnessSetpoint.OBJECTIVE_WEIGHTED
                     "energy_optimal": StiffnessSetpoint.OBJECTIVE_MIN_ENERGY}
 
 
+class DemoError(RuntimeError):
+    """The demo cannot go on (a failed transition, a rig fault); the message is the reason."""
+
+
 class Progress:
     """A one-line progress bar on stderr (tqdm when available)."""
 
@@ -155,7 +159,7 @@ def demo_load_scale(params, profile, phases, margin: float) -> float:
         if all(run.success.all() for run in runs):
             return scale
         scale *= 0.9
-    raise RuntimeError("no gait load scale lets every phase solve within the controller's limits")
+    raise DemoError("no gait load scale lets every phase solve within the controller's limits")
 
 
 def run(args) -> int:
@@ -199,11 +203,15 @@ def run(args) -> int:
             topics.LOAD_COMMAND: LoadCommand, topics.JOINT_STATES: JointState, topics.DIAGNOSTICS: DiagnosticArray},
             qos=topics.MONITOR_QOS)
         if not lifecycle.transition("configure"):
-            raise RuntimeError("driver configure failed (see logs/driver.log)")
+            raise DemoError(f"driver configure failed (see {logs / 'driver.log'})")
         if not lifecycle.transition("activate"):
-            raise RuntimeError("driver activate failed (see logs/driver.log)")
-        wait_until(lambda: node.rig_state is not None and node.rig_state.enabled, args.startup_timeout, node.spin,
-                   "the rig enabled")
+            raise DemoError(f"driver activate failed (see {logs / 'driver.log'})")
+        def enabled() -> bool:
+            rs = node.rig_state
+            if rs is not None and rs.bus_state == RigState.BUS_FAULT:
+                raise DemoError(f"rig fault after activation: {rs.fault_reason}")
+            return rs is not None and rs.enabled
+        wait_until(enabled, args.startup_timeout, node.spin, "the rig enabled")
         print("[demo] rig enabled; running the stance phase", file=sys.stderr)
         t_start = time.monotonic()
         for phase in args.phases:
@@ -228,7 +236,7 @@ def run(args) -> int:
                 if elapsed >= args.settle:
                     rows.append(sample_row(params, node, now - t_start, phase, pct, pitch, torque, targets))
                 if node.rig_state is not None and node.rig_state.bus_state == RigState.BUS_FAULT:
-                    raise RuntimeError(f"rig fault during the demo: {node.rig_state.fault_reason}")
+                    raise DemoError(f"rig fault during the demo: {node.rig_state.fault_reason}")
                 bar.update(elapsed)
                 next_tick += period
                 while time.monotonic() < next_tick:
@@ -289,6 +297,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         return run(args)
+    except (DemoError, TimeoutError) as exc:
+        # The rig refused or faulted: one line with the reason (the processes' logs hold the rest).
+        print(f"[demo] failed: {exc}", file=sys.stderr)
+        return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         print("\n[demo] interrupted: every process stopped", file=sys.stderr)
         return 130
