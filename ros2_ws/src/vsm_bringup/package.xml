@@ -23,6 +23,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-can</exec_depend>
   <!-- The demo's recorder writes with `mcap`, which has no rosdep key of its own;
        mcap-ros2-support (pip) depends on it and is also what reads the bags back. -->
   <exec_depend>mcap-ros2-support</exec_depend>
