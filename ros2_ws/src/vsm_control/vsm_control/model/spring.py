@@ -140,10 +140,12 @@ class SpringLaw:
     concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa);
     q_zero_force: the deflection with F = 0 [m] and energy_min = e(q_zero_force) <= 0 [J] (the
     minimum of the energy, convex in q); energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as a function of the force, e(F⁻¹(τ)),
-    is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³; it turns concave beyond)."""
+    is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³; it turns concave beyond);
+    energy_curvature_floor(τ1, τ2): a lower bound of that curvature over a force interval."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "e_a0", "e_b0", "q_zero_force", "energy_min", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last")
+                 "e_a0", "e_b0", "q_zero_force", "energy_min", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last",
+                 "_curv_cells", "_curv_minima", "_curv_floor")
 
     def __init__(self, spring: SpringParams):
         k = float(spring.kappa)
@@ -168,6 +170,7 @@ class SpringLaw:
         self.q_zero_force = self.deflection_safe(0.0)
         self.energy_min = self.energy(self.q_zero_force)
         self.energy_convex_forces = self._energy_convex_forces()
+        self._build_curvature_floor()
 
     def _energy_convex_forces(self) -> tuple[float, float]:
         """(τ_lo, τ_hi): the forces where k² = τ F'' (bisection in q on each side of F = 0)."""
@@ -190,6 +193,63 @@ class SpringLaw:
                     outside = mid
             out.append(self.force(inside))
         return min(out), max(out)
+
+    def energy_curvature(self, q: float) -> float:
+        """d²e/dτ² = (k² - τ F'') / k³ [J/N²] at deflection q (τ = F(q), k = -F'(q)): the curvature of
+        the stored energy as a function of the leg force."""
+        rate, curv = self.rate_and_curvature(q)
+        return (rate * rate - self.force(q) * curv) / -(rate * rate * rate)
+
+    def _build_curvature_floor(self) -> None:
+        """Per cell of the deflection table (force nodes τ_j = scale sinh(u_j)) a lower bound of
+        d²e/dτ² over the cell: the smaller node value where the curvature is monotone over the
+        cell, the refined local minimum (golden section in u, less a 1e-6 relative margin) in the
+        two cells around a node that is a local minimum; beyond the table the smallest of all."""
+        scale = 1.0 / self._tab_inv_scale
+        du = 1.0 / self._tab_inv_du
+        n = self._tab_last + 1
+        tau = [scale * math.sinh(self._tab_u0 + j * du) for j in range(n)]
+        h = [self.energy_curvature(self.deflection_safe(t)) for t in tau]
+        cells = [min(h[j], h[j + 1]) for j in range(n - 1)]
+        minima = []
+        for j in range(1, n - 1):
+            if h[j] < h[j - 1] and h[j] <= h[j + 1]:
+                a, b = self._tab_u0 + (j - 1) * du, self._tab_u0 + (j + 1) * du
+                f = lambda u: self.energy_curvature(self.deflection_safe(scale * math.sinh(u)))  # noqa: E731
+                g = 0.5 * (math.sqrt(5.0) - 1.0)
+                for _ in range(60):
+                    c, d = b - g * (b - a), a + g * (b - a)
+                    if f(c) < f(d):
+                        b = d
+                    else:
+                        a = c
+                m = min(f(0.5 * (a + b)), h[j])
+                m -= 1e-6 * abs(m)
+                cells[j - 1] = min(cells[j - 1], m)
+                cells[j] = min(cells[j], m)
+                minima.append((tau[j - 1], tau[j + 1], m))
+        self._curv_cells = tuple(cells)
+        self._curv_minima = tuple(minima)
+        self._curv_floor = min(min(cells), 0.0)
+
+    def energy_curvature_floor(self, t1: float, t2: float) -> float:
+        """A lower bound of d²e/dτ² [J/N²] over the leg forces [t1, t2] (t1 <= t2): the curvature is
+        unimodal between its local extrema (located on the table's nodes at construction), so its
+        minimum over an interval is at an end (bounded by the end's cell) or at a local minimum
+        inside (_build_curvature_floor)."""
+        cells, last = self._curv_cells, self._tab_last
+        p1 = (_asinh(t1 * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
+        p2 = (_asinh(t2 * self._tab_inv_scale) - self._tab_u0) * self._tab_inv_du
+        if not (0.0 <= p1 < last and 0.0 <= p2 < last):
+            return self._curv_floor
+        lb = cells[int(p1)]
+        other = cells[int(p2)]
+        if other < lb:
+            lb = other
+        for lo, hi, m in self._curv_minima:
+            if lo <= t2 and t1 <= hi and m < lb:
+                lb = m
+        return lb
 
     # ---- the law at a deflection ------------------------------------------------------------
     def force(self, q: float) -> float:

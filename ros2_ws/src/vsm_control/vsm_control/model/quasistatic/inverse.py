@@ -192,7 +192,7 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     elif objective == "min_energy":
         minima = tuple(global_minimize(prob.energy, s_lo, s_hi, (min(max(0.0, s_lo), s_hi), *seeds), scale=_preload_scale(laws, n),
                                        bound=partial(_energy_bound, table, n, tp),
-                                       convex_on=partial(_energy_convex_on, laws, n, tp))[0])
+                                       convex_on=partial(_energy_convex_on, laws, n, tp), descend=True)[0])
         s = _global_choice(minima)
     elif objective == "min_force":
         s = _min_max_force(tp, n, s_lo, s_hi)
@@ -288,7 +288,7 @@ def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[flo
     e_i is convex in q with its minimum e_i,min at F_i(q) = 0, so E >= e_i + sum_j≠i e_j,min and
     e_i(q) <= best - sum_j≠i e_j,min bounds q, hence τ_i and s. The q bounds come from Newton
     steps on e_i from the admissible deflection range inwards (monotone: they stay outside the
-    root, so the bound is conservative)."""
+    root, so the bound is conservative); e_i and F_i = -e_i' from one pair of chamber powers."""
     laws = table.laws
     e_sum = sum(law.energy_min for law in laws)
     lo, hi = -math.inf, math.inf
@@ -299,33 +299,53 @@ def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[flo
         budget = best - (e_sum - law.energy_min)
         q0 = law.q_zero_force
         q_lo, _, q_hi, _ = table.bounds[i]
-        ends = []
+        da, db, ca, cb, mk, k1 = law.d_a, law.d_b, law.c_a, law.c_b, -law.kappa, law.kappa - 1.0
+        e0 = ca * law.e_a0 + cb * law.e_b0
+        forces = []
         for q, side in ((q_lo, -1.0), (q_hi, 1.0)):  # e'(q) = -F(q); the root lies between q0 and q
             if (q - q0) * side > 0.0:
                 for _ in range(newton_steps):
-                    e = law.energy(q)
+                    pa = ca * (da + q) ** mk
+                    pb = cb * (db - q) ** mk
+                    e = (pa * (da + q) + pb * (db - q) - e0) / k1
                     if e <= budget:
                         break
-                    q += (e - budget) / law.force(q)
-            ends.append(q)
-        q1, q2 = min(ends[0], q0), max(ends[1], q0)
-        t_hi, t_lo = law.force(q1), law.force(q2)  # F decreasing
+                    q += (e - budget) / (pa - pb)
+            else:
+                q = q0
+            forces.append(ca * (da + q) ** mk - cb * (db - q) ** mk)
+        t_hi, t_lo = forces  # F decreasing: the force bounds of the deflection bounds
         a, b = (t_lo - tp[i]) / ni, (t_hi - tp[i]) / ni
         if ni < 0.0:
             a, b = b, a
-        lo, hi = max(lo, a), min(hi, b)
+        if a > lo:
+            lo = a
+        if b < hi:
+            hi = b
     return lo, hi
 
 
-def _energy_convex_on(laws, n, tp, lo: float, hi: float) -> bool:
-    """Whether E(s) is convex on [lo, hi]: every leg's force stays where its e(τ) is convex
-    (SpringLaw.energy_convex_forces), and E is a sum of those composed with affine τ_i(s)."""
+def _energy_convex_on(laws, n, tp, lo: float, hi: float, depth: int = 3) -> bool:
+    """Whether E(s) is convex on [lo, hi]. E'' = sum n_i² e_i''(τ_i) with e_i'' = d²e_i/dτ² (E is a
+    sum of the e_i composed with affine τ_i(s)): convex when every leg's force stays where its e(τ)
+    is convex (SpringLaw.energy_convex_forces), else when sum n_i² (lower bound of e_i'' over the
+    leg's force range, SpringLaw.energy_curvature_floor) > 0 on [lo, hi] or on both halves of it
+    (recursively, `depth` levels: the legs' worst cases lie at different preloads)."""
+    ranges = []
+    inside = True
     for law, ni, ti in zip(laws, n, tp):
         t_lo, t_hi = law.energy_convex_forces
         a, b = ti + lo * ni, ti + hi * ni
-        if not (t_lo <= min(a, b) and max(a, b) <= t_hi):
-            return False
-    return True
+        if a > b:
+            a, b = b, a
+        if inside and not (t_lo <= a and b <= t_hi):
+            inside = False
+        ranges.append((a, b))
+    if inside or sum(ni * ni * law.energy_curvature_floor(a, b) for law, ni, (a, b) in zip(laws, n, ranges)) > 0.0:
+        return True
+    mid = 0.5 * (lo + hi)
+    return depth > 0 and _energy_convex_on(laws, n, tp, lo, mid, depth - 1) and \
+        _energy_convex_on(laws, n, tp, mid, hi, depth - 1)
 
 
 def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:

@@ -166,24 +166,31 @@ def hidden_stationary_point(x0: float, g0: float, c0: float, x1: float, g1: floa
     m0, m1 = h * c0, h * c1
     b = 3.0 * (g1 - g0) - 2.0 * m0 - m1
     c = 2.0 * (g0 - g1) + m0 + m1
-    # p(t) = g0 + m0 t + b t^2 + c t^3, p'(t) = m0 + 2 b t + 3 c t^2
-    ts = []
+    # p(t) = g0 + m0 t + b t^2 + c t^3, p'(t) = m0 + 2 b t + 3 c t^2: its extrema in (0, 1)
     if c != 0.0:
         disc = b * b - 3.0 * c * m0
-        if disc >= 0.0:
-            r = math.sqrt(disc)
-            ts = [(-b - r) / (3.0 * c), (-b + r) / (3.0 * c)]
+        if disc < 0.0:
+            return None
+        r = math.sqrt(disc)
+        ta, tb = (-b - r) / (3.0 * c), (-b + r) / (3.0 * c)
+        if ta > tb:
+            ta, tb = tb, ta
     elif b != 0.0:
-        ts = [-m0 / (2.0 * b)]
-    ext = sorted((t, g0 + t * (m0 + t * (b + t * c))) for t in ts if 0.0 < t < 1.0)
+        ta = tb = -m0 / (2.0 * b)
+    else:
+        return None
+    ext = [(t, g0 + t * (m0 + t * (b + t * c))) for t in ((ta, tb) if ta != tb else (ta,)) if 0.0 < t < 1.0]
     if not ext:
         return None
-    seq = [g0] + [p for _, p in ext] + [g1]
-    changes = sum(1 for u, v in zip(seq, seq[1:]) if (u < 0.0 < v) or (v < 0.0 < u))
-    implied = 1 if (g0 < 0.0 < g1) or (g1 < 0.0 < g0) else 0
-    if changes <= implied:
+    changes = 0
+    u = g0
+    for _, v in ext:
+        changes += (u < 0.0 < v) or (v < 0.0 < u)
+        u = v
+    changes += (u < 0.0 < g1) or (g1 < 0.0 < u)
+    if changes <= ((g0 < 0.0 < g1) or (g1 < 0.0 < g0)):
         return None
-    t, _ = max(ext, key=lambda e: abs(e[1]))
+    t = ext[0][0] if len(ext) == 1 or abs(ext[0][1]) >= abs(ext[1][1]) else ext[1][0]
     return x0 + t * h
 
 
@@ -213,19 +220,38 @@ def _hermite_root(x0: float, g0: float, c0: float, x1: float, g1: float, c1: flo
     return x0 + t * h
 
 
+def converged_step(x: float, v: float, g: float, c: float, ftol: float, lo: float, hi: float):
+    """(x*, value*) of the last Newton step from x (value v, fun' = g, fun'' = c) when its predicted
+    decrease g² / (2c) is below ftol max(1, |v|) and x* lies in (lo, hi), else None: the step is
+    then taken without evaluation (its error is second order in the step)."""
+    if c > 0.0:
+        dec = 0.5 * g * g / c
+        if dec <= ftol * (v if v > 1.0 else (-v if v < -1.0 else 1.0)):
+            xn = x - g / c
+            if lo < xn < hi:
+                return xn, v - dec
+    return None
+
+
 def _refine_bracket(fun, lo: float, lo_v, hi: float, hi_v, ftol: float, budget: int):
-    """Local minimum inside (lo, hi) where fun'(lo) < 0 < fun'(hi): first the root of the cubic
+    """Local minimum inside (lo, hi) where fun'(lo) < 0 < fun'(hi): the converged Newton step of
+    the end nearer the minimum when there is one (no evaluation), else first the root of the cubic
     Hermite model of fun' over the bracket, then Newton on fun' from the best point, safeguarded
     by bisection; the last Newton step is taken without evaluation once its predicted decrease
     d1^2/(2 d2) is below ftol max(1, |value|). Returns (x, value, evaluations)."""
     x, (v, g, c) = (lo, lo_v) if abs(lo_v[1]) <= abs(hi_v[1]) else (hi, hi_v)
+    done = converged_step(x, v, g, c, ftol, lo, hi)
+    if done is not None:
+        return done[0], done[1], 0
     evals = 0
     xn = _hermite_root(lo, lo_v[1], lo_v[2], hi, hi_v[1], hi_v[2])
     while True:
-        if c > 0.0 and evals:
-            xn = x - g / c
-            if lo < xn < hi and 0.5 * g * g / c <= ftol * max(1.0, abs(v)):
-                return xn, v - 0.5 * g * g / c, evals
+        if evals:
+            done = converged_step(x, v, g, c, ftol, lo, hi)
+            if done is not None:
+                return done[0], done[1], evals
+            if c > 0.0:
+                xn = x - g / c
         if not lo < xn < hi:
             xn = 0.5 * (lo + hi)
         if hi - lo <= 1e-13 * max(1.0, abs(xn)) or evals >= budget:
@@ -242,20 +268,61 @@ def _refine_bracket(fun, lo: float, lo_v, hi: float, hi_v, ftol: float, budget: 
         xn = math.nan
 
 
+def _descend(fun, done: dict, a: float, b: float, ftol: float, max_step: float, max_evals: int = 6) -> None:
+    """Damped Newton steps on fun' from the best sample in `done` (steps at most max_step long,
+    halved once when they do not descend) inside [a, b] until one has converged (converged_step:
+    it is not evaluated); every evaluation is added to `done`."""
+    x = min(done, key=lambda s: done[s][0])
+    v, g, c = done[x]
+    for _ in range(max_evals):
+        if c <= 0.0 or converged_step(x, v, g, c, ftol, a, b) is not None:
+            return
+        step = -g / c
+        if step > max_step or step < -max_step:
+            step = max_step if step > 0.0 else -max_step
+        xn = min(max(x + step, a), b)
+        if xn == x or xn in done:
+            return
+        r = done[xn] = fun(xn)
+        if not r[0] < v:
+            xn = 0.5 * (x + xn)
+            if xn in done:
+                return
+            r = done[xn] = fun(xn)
+            if not r[0] < v:
+                return
+        x, (v, g, c) = xn, r
+
+
+def _live_minimum(done: dict, lo: float, hi: float, ftol: float):
+    """On a live interval where fun is certified convex: the converged Newton step of a sample
+    inside it (the unique stationary point, hence the minimum there), else None."""
+    for x, (v, g, c) in done.items():
+        if lo < x < hi:
+            out = converged_step(x, v, g, c, ftol, lo, hi)
+            if out is not None:
+                return out
+    return None
+
+
 def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, scale: float | None = None,
-                    bound=None, convex_on=None, max_gap: float = GLOBAL_MAX_GAP, ftol: float = GLOBAL_FTOL,
-                    max_evals: int = GLOBAL_MAX_EVALS):
+                    bound=None, convex_on=None, descend: bool = False, max_gap: float = GLOBAL_MAX_GAP,
+                    ftol: float = GLOBAL_FTOL, max_evals: int = GLOBAL_MAX_EVALS):
     """Every local minimum of a smooth fun (value, d1, d2) on [a, b] that can be the global one:
     (minima, evaluations), minima a list of (x, value) in increasing x (the global one is the
     smallest value).
 
     Samples: `seeds` (default: `center`; e.g. the previous solution's minima: they only make it faster),
-    the ends of the live interval and a grid whose gaps are at most max_gap of it in
+    with `descend` damped Newton steps from the best of them (a good incumbent for the bound; steps
+    at most `scale` long), the ends of
+    the live interval and a grid whose gaps are at most max_gap of it in
     u = asinh((x - center) / scale) (uniform in x without a scale): dense where the objective bends
     (near center), sparse far out. The live interval is [a, b], or, with bound(best) (optional, from
     the caller's structure, rigorous: an interval outside which fun > best), the part of it the
     bound leaves, shrunk again after each grid until it stops shrinking. convex_on(lo, hi)
-    (optional, rigorous) certifies fun convex on the live interval: then no grid is needed. Between neighbouring samples fun' is modelled by its cubic Hermite
+    (optional, rigorous) certifies fun convex on the live interval: then no grid is needed, and a
+    sample inside it whose Newton step has converged is the minimum (no further evaluation).
+    Between neighbouring samples fun' is modelled by its cubic Hermite
     interpolant from (fun', fun'') at both ends; where that model changes sign more often than the
     end slopes imply, a sample at the model's extremum is added (repeatedly). Then every bracket
     with fun' going from - to + holds a local minimum, found by safeguarded Newton
@@ -269,28 +336,31 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
     inv = 0.0 if scale is None else 1.0 / scale
     asinh, sinh = math.asinh, math.sinh
     done = {}
-    best = math.inf
     for x in seeds or (center,):
         if x is not None and x - x == 0.0:
             x = a if x < a else (b if x > b else x)
             if x not in done:
-                r = done[x] = fun(x)
-                if r[0] < best:
-                    best = r[0]
+                done[x] = fun(x)
+    if descend:
+        _descend(fun, done, a, b, ftol, (b - a) if scale is None else scale)
+    best = min(r[0] for r in done.values())
     lo, hi = a, b
-    if convex_on is not None and convex_on(a, b):
-        bound = None  # convex on the whole interval: nothing to prune
     if bound is not None:
         nlo, nhi = bound(best)
         if max(nlo, a) <= min(nhi, b):
             lo, hi = max(nlo, a), min(nhi, b)
     for _ in range(6):  # grid the live interval, shrink it by the bound, until it holds
+        convex = convex_on is not None and convex_on(lo, hi)
+        if convex:
+            found = _live_minimum(done, lo, hi, ftol)
+            if found is not None:
+                return [found], len(done)
         for x in (lo, hi):
             if x not in done:
                 r = done[x] = fun(x)
                 if r[0] < best:
                     best = r[0]
-        if convex_on is not None and convex_on(lo, hi):
+        if convex:
             break
         if scale is None:
             ulo, uhi = lo, hi
@@ -334,9 +404,9 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
         # quick exclusion: the Hermite basis bounds the slope model by the end values
         # -+ (4/27) h |fun''| terms; a model that cannot change sign needs no closer look
         if g0 > 0.0 and g1 > 0.0:
-            quiet = min(g0, g1) > 0.1481481481481482 * h * (max(0.0, -c0) + max(0.0, c1))
+            quiet = (g0 if g0 < g1 else g1) > 0.1481481481481482 * h * ((-c0 if c0 < 0.0 else 0.0) + (c1 if c1 > 0.0 else 0.0))
         elif g0 < 0.0 and g1 < 0.0:
-            quiet = max(g0, g1) < -0.1481481481481482 * h * (max(0.0, c0) + max(0.0, -c1))
+            quiet = (g0 if g0 > g1 else g1) < -0.1481481481481482 * h * ((c0 if c0 > 0.0 else 0.0) + (-c1 if c1 < 0.0 else 0.0))
         else:
             quiet = False
         if not quiet and h > min_width:
@@ -350,14 +420,17 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
     x0, r0 = samples[0]
     if x0 == a and _slope_right(r0[1], r0[2]) > 0:
         minima.append((x0, r0[0]))
-    for k, ((xl, rl), (xr, rr)) in enumerate(zip(samples, samples[1:])):
+    xl, rl = x0, r0
+    for k in range(1, len(samples)):
+        xr, rr = samples[k]
         gl, gr = rl[1], rr[1]
-        if k > 0 and gl == 0.0 and rl[2] > 0.0:
+        if k > 1 and gl == 0.0 and rl[2] > 0.0:
             minima.append((xl, rl[0]))
         if (gl < 0.0 or (gl == 0.0 and rl[2] < 0.0)) and (gr > 0.0 or (gr == 0.0 and rr[2] < 0.0)):
             x, v, n = _refine_bracket(fun, xl, rl, xr, rr, ftol, max(1, max_evals - evals))
             evals += n
             minima.append((x, v))
+        xl, rl = xr, rr
     xb, rb = samples[-1]
     if xb == b and _slope_left(rb[1], rb[2]) < 0:
         minima.append((xb, rb[0]))
