@@ -1,7 +1,8 @@
 """Benchmark of the VSM model library (issue 3): K evaluation, forward solve, inverse solve with a
-stiffness target, the globally solved objectives cold and warm (issue 14: inverse_weighted_fit_*,
-inverse_min_energy_*, every other objective cold), a whole gait cycle; and the thesis's way (scipy least_squares over the unknowns
-with numeric Jacobians, Alg. 2 / Alg. 5) on the same cases, with the ratio.
+stiffness target, every objective cold and warm (issue 14: inverse_<objective>_cold_* / _warm_*,
+wall and thread CPU time, evaluations per solve; host_load_1min_objectives_start/_end), a whole
+gait cycle; and the thesis's way (scipy least_squares over the unknowns with numeric Jacobians,
+Alg. 2 / Alg. 5) on the same cases, with the ratio.
 
 Run: python bench/runner.py model   (cwd = repo root, PYTHONPATH includes ros2_ws/src/vsm_control)
 Times in microseconds (us) or milliseconds (ms); medians and p99 over many calls (bench/common.py).
@@ -14,6 +15,7 @@ ref_pow_ns / ref_loop_ns its current interpreter speed (figures scale with them)
 from __future__ import annotations
 
 import itertools
+import os
 import statistics
 import sys
 import time
@@ -108,8 +110,6 @@ def wall_cpu_calls(fn, repeats: int, warmup: int = 10) -> dict:
 
 def _host_state() -> dict:
     """1-min load average and the CPU jiffies so far (for the steal share over a run; Linux)."""
-    import os
-
     out = {"load": os.getloadavg()[0]}
     try:
         with open("/proc/stat") as fh:
@@ -125,38 +125,67 @@ def _cycler(items):
     return lambda: next(it)
 
 
+def _objective_kwargs(objective: str, case) -> dict:
+    """The targets of `objective` for a case: the case's pitch target, the roll stiffness its pitch
+    solution has (reachable), the demo's 800 / 900 Nm/rad for the weighted fit, 50 N of preload."""
+    _, _, target, res = case
+    return {"pitch_stiffness": {"pitch_stiffness": target},
+            "roll_stiffness": {"roll_stiffness": float(res.stiffness_matrix[1, 1])},
+            "weighted_fit": {"pitch_stiffness": 800.0, "roll_stiffness": 900.0},
+            "preload": {"preload": 50.0}}.get(objective, {})
+
+
+def _objectives_cold_warm(params, cases) -> dict:
+    """Every objective solved cold and warm (issue #14), wall and thread CPU time of the same calls:
+    inverse_<objective>_cold_* from no warm start, inverse_<objective>_warm_* warm-started from the
+    previous solution at a pose 2 mrad away in pitch (a control loop's step), report_range=False.
+    Also the evaluations of the 1-D problem (InverseResult.iterations) per solve."""
+    out = {}
+    for objective in quasistatic.OBJECTIVES:
+        args = [(c[0], c[1], _objective_kwargs(objective, c)) for c in cases]
+        nxt = _cycler(args)
+
+        def cold(objective=objective, nxt=nxt):
+            pose, load, kw = nxt()
+            return quasistatic.solve_inverse(params, pose, load, objective, **kw).actuator_lengths
+
+        prev = [quasistatic.solve_inverse(params, pose, load, objective, **kw) for pose, load, kw in args]
+        nxt_w = _cycler(list(zip(args, prev)))
+
+        def warm(objective=objective, nxt_w=nxt_w):
+            (pose, load, kw), last = nxt_w()
+            return quasistatic.solve_inverse(params, (pose[0] + 2e-3, pose[1]), load, objective, warm_start=last,
+                                             report_range=False, **kw).actuator_lengths
+
+        for mode, fn in (("cold", cold), ("warm", warm)):
+            t = wall_cpu_calls(fn, REPEATS // 2)
+            key = f"inverse_{objective}_{mode}"
+            out[f"{key}_us_median"], out[f"{key}_us_p99"] = t["median_us"], t["p99_us"]
+            out[f"{key}_cpu_us_median"], out[f"{key}_cpu_us_p99"] = t["cpu_median_us"], t["cpu_p99_us"]
+        warm_res = [quasistatic.solve_inverse(params, (pose[0] + 2e-3, pose[1]), load, objective, warm_start=last,
+                                              report_range=False, **kw) for (pose, load, kw), last in zip(args, prev)]
+        out[f"inverse_{objective}_cold_evaluations_median"] = float(statistics.median(r.iterations for r in prev))
+        out[f"inverse_{objective}_warm_evaluations_median"] = float(statistics.median(r.iterations for r in warm_res))
+    return out
+
+
 def _global_objectives(params, cases) -> dict:
-    """Cold and warm solves of the objectives with several local minima (issue #14): the weighted
-    fit to 800 / 900 Nm/rad (the demo's targets) on the cases, and the demo's stance (201 points,
-    load scale 0.064, the controller's 90 % limits); every other objective cold beside them."""
+    """The objectives with several local minima (issue #14): the weighted fit's evaluation counts,
+    the demo's stance (201 points, load scale 0.064, the controller's 90 % limits, cold); every
+    objective cold and warm (_objectives_cold_warm); the earlier per-objective keys
+    (inverse_min_force_us_*, inverse_preload_us_*, inverse_roll_stiffness_us_*) are their cold
+    wall figures."""
     from dataclasses import replace
 
-    out = {}
-    fit = {"pitch_stiffness": 800.0, "roll_stiffness": 900.0}
-    args = [(c[0], c[1]) for c in cases]
-    nxt = _cycler(args)
-
-    def cold():
-        pose, load = nxt()
-        return quasistatic.solve_inverse(params, pose, load, "weighted_fit", **fit).actuator_lengths
-
-    t = wall_cpu_calls(cold, REPEATS)
-    out["inverse_weighted_fit_cold_us_median"], out["inverse_weighted_fit_cold_us_p99"] = t["median_us"], t["p99_us"]
-    out["inverse_weighted_fit_cold_cpu_us_median"] = t["cpu_median_us"]
-    out["inverse_weighted_fit_cold_cpu_us_p99"] = t["cpu_p99_us"]
-    prev = [quasistatic.solve_inverse(params, pose, load, "weighted_fit", **fit) for pose, load in args]
-    nxt_w = _cycler(list(zip(args, prev)))
-
-    def warm():
-        # control-loop style: warm start from the previous solution, slightly moved pose
-        (pose, load), last = nxt_w()
-        return quasistatic.solve_inverse(params, (pose[0] + 2e-3, pose[1]), load, "weighted_fit", warm_start=last,
-                                         report_range=False, **fit).actuator_lengths
-
-    t = time_calls(warm, REPEATS)
-    out["inverse_weighted_fit_warm_us_median"], out["inverse_weighted_fit_warm_us_p99"] = t["median_us"], t["p99_us"]
+    out = {"host_load_1min_objectives_start": os.getloadavg()[0]}
+    out.update(_objectives_cold_warm(params, cases))
+    fit = _objective_kwargs("weighted_fit", cases[0])
+    prev = [quasistatic.solve_inverse(params, c[0], c[1], "weighted_fit", **fit) for c in cases]
     out["inverse_weighted_fit_evaluations_median"] = float(statistics.median(r.iterations for r in prev))
     out["inverse_weighted_fit_evaluations_max"] = max(r.iterations for r in prev)
+    for objective in ("min_force", "preload", "roll_stiffness"):
+        for stat in ("median", "p99"):
+            out[f"inverse_{objective}_us_{stat}"] = out[f"inverse_{objective}_cold_us_{stat}"]
     # the demo's stance
     lim = replace(params.limits, max_leg_force=0.9 * params.limits.max_leg_force,
                   max_chamber_pressure=0.9 * params.limits.max_chamber_pressure)
@@ -172,16 +201,7 @@ def _global_objectives(params, cases) -> dict:
     t = time_calls(demo, REPEATS // 2)
     out["inverse_weighted_fit_demo_cold_us_median"] = t["median_us"]
     out["inverse_weighted_fit_demo_cold_us_p99"] = t["p99_us"]
-    for objective, kw in (("min_force", {}), ("preload", {"preload": 50.0}), ("roll_stiffness", None)):
-        nxt_o = _cycler(cases)
-
-        def solve(objective=objective, kw=kw):
-            pose, load, target, res = nxt_o()
-            extra = kw if kw is not None else {"roll_stiffness": float(res.stiffness_matrix[1, 1])}
-            return quasistatic.solve_inverse(params, pose, load, objective, report_range=False, **extra).actuator_lengths
-
-        t = time_calls(solve, REPEATS // 2)
-        out[f"inverse_{objective}_us_median"], out[f"inverse_{objective}_us_p99"] = t["median_us"], t["p99_us"]
+    out["host_load_1min_objectives_end"] = os.getloadavg()[0]
     return out
 
 

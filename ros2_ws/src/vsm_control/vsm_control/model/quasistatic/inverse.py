@@ -19,7 +19,7 @@ from ..stiffness import stiffness_parts_scalar
 from .limits import limit_check, limit_table, pose_violation, preload_interval, stroke_limits, vec
 from .preload import PreloadFamily
 from .results import EQUILIBRIUM_TOL, SPRING_TOL, InverseResult, Layout, make
-from .scalar import global_minimize
+from .scalar import convex_min, global_minimize
 from .targets import AXIS_NAMES, TARGET_RTOL, fit_targets_unreachable, range_of, solve_stiffness_target, \
     target_reachable
 
@@ -267,14 +267,27 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
         unmet = fit_targets_unreachable(prob, ((t_b, w0), (t_g, w1)), s, s_lo, s_hi)
     if not unmet:
         return s, minima, None
-    src = (prob.laws, prob.lengths, prob.jac, prob.hess, prob.n, prob.tp, s_lo, s_hi)
     for axis, name in AXIS_NAMES:
-        reachable[name] = range_of(src, axis)
+        reachable[name] = _range_from_samples(prob, axis, samples, s_lo, s_hi)
     reason = "; ".join(
         f"{name.replace('_', ' ')} target {targets[name]:.6g} Nm/rad is outside its reachable range "
         f"[{reachable[name][0]:.6g}, {reachable[name][1]:.6g}] Nm/rad" for name in unmet)
     # reported only if the best fit is otherwise a valid configuration (checked by the finish)
     return s, minima, reason + " at this pose and load; best weighted fit returned"
+
+
+def _range_from_samples(prob: PreloadFamily, axis: int, samples, s_lo: float, s_hi: float) -> tuple[float, float]:
+    """(min, max) of K_vv (axis PITCH or ROLL) over [s_lo, s_hi] as targets.range_of, reusing the
+    weighted fit's samples [(s, both_entries(s))] (the ends among them) as the convex minimisation's
+    history; range_of when the ends were not sampled (degenerate interval)."""
+    hist = [(x, *both[axis]) for x, both in samples]
+    ends = {x: h[1:] for x, *h in ((x, x, *both[axis]) for x, both in samples) if x == s_lo or x == s_hi}
+    if len(ends) != 2:
+        return range_of((prob.laws, prob.lengths, prob.jac, prob.hess, prob.n, prob.tp, s_lo, s_hi), axis)
+    lo_v, hi_v = ends[s_lo], ends[s_hi]
+    prob.select(axis)
+    _, k_min = convex_min(prob.kvv, hist, s_lo, s_hi, lo_v, hi_v, TARGET_RTOL * max(1.0, lo_v[0], hi_v[0]))
+    return (min(k_min, lo_v[0], hi_v[0]), max(lo_v[0], hi_v[0]))
 
 
 def _preload_scale(laws, n) -> float:
