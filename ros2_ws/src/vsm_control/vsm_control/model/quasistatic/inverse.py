@@ -4,7 +4,9 @@ With pose and load fixed the leg forces are τ = tp + s n (vsm_control.model.qua
 the limits make an interval [s_lo, s_hi] of the preload s (limits.py); the objective picks s:
   pitch_stiffness / roll_stiffness  K_vv(s) = t (convex K_vv: targets.solve_stiffness_target,
       branch by the reference preload), 'weighted_fit' and 'min_energy' by the global 1-D search
-      (scalar.global_minimize: the warm start only seeds it), 'min_force' exactly (piecewise
+      (scalar.global_minimize: the warm start only seeds it; the energy first by damped Newton from
+      the seed, then pruned by its per-leg bound, and done without a grid where the live interval is
+      certified convex, _energy_convex_on), 'min_force' exactly (piecewise
       linear), 'preload' given. The configuration at s is then computed to rounding level and
       verified (finish_inverse).
 """
