@@ -4,7 +4,9 @@ With pose and load fixed the leg forces are τ = tp + s n (vsm_control.model.qua
 the limits make an interval [s_lo, s_hi] of the preload s (limits.py); the objective picks s:
   pitch_stiffness / roll_stiffness  K_vv(s) = t (convex K_vv: targets.solve_stiffness_target,
       branch by the reference preload), 'weighted_fit' and 'min_energy' by the global 1-D search
-      (scalar.global_minimize: the warm start only seeds it), 'min_force' exactly (piecewise
+      (scalar.global_minimize: the warm start only seeds it; the energy first by damped Newton from
+      the seed, then pruned by its per-leg bound, and done without a grid where the live interval is
+      certified convex, _energy_convex_on), 'min_force' exactly (piecewise
       linear), 'preload' given. The configuration at s is then computed to rounding level and
       verified (finish_inverse).
 """
@@ -19,7 +21,7 @@ from ..stiffness import stiffness_parts_scalar
 from .limits import limit_check, limit_table, pose_violation, preload_interval, stroke_limits, vec
 from .preload import PreloadFamily
 from .results import EQUILIBRIUM_TOL, SPRING_TOL, InverseResult, Layout, make
-from .scalar import global_minimize
+from .scalar import convex_min, global_minimize
 from .targets import AXIS_NAMES, TARGET_RTOL, fit_targets_unreachable, range_of, solve_stiffness_target, \
     target_reachable
 
@@ -192,7 +194,7 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     elif objective == "min_energy":
         minima = tuple(global_minimize(prob.energy, s_lo, s_hi, (min(max(0.0, s_lo), s_hi), *seeds), scale=_preload_scale(laws, n),
                                        bound=partial(_energy_bound, table, n, tp),
-                                       convex_on=partial(_energy_convex_on, laws, n, tp))[0])
+                                       convex_on=partial(_energy_convex_on, laws, n, tp), descend=True)[0])
         s = _global_choice(minima)
     elif objective == "min_force":
         s = _min_max_force(tp, n, s_lo, s_hi)
@@ -267,14 +269,27 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
         unmet = fit_targets_unreachable(prob, ((t_b, w0), (t_g, w1)), s, s_lo, s_hi)
     if not unmet:
         return s, minima, None
-    src = (prob.laws, prob.lengths, prob.jac, prob.hess, prob.n, prob.tp, s_lo, s_hi)
     for axis, name in AXIS_NAMES:
-        reachable[name] = range_of(src, axis)
+        reachable[name] = _range_from_samples(prob, axis, samples, s_lo, s_hi)
     reason = "; ".join(
         f"{name.replace('_', ' ')} target {targets[name]:.6g} Nm/rad is outside its reachable range "
         f"[{reachable[name][0]:.6g}, {reachable[name][1]:.6g}] Nm/rad" for name in unmet)
     # reported only if the best fit is otherwise a valid configuration (checked by the finish)
     return s, minima, reason + " at this pose and load; best weighted fit returned"
+
+
+def _range_from_samples(prob: PreloadFamily, axis: int, samples, s_lo: float, s_hi: float) -> tuple[float, float]:
+    """(min, max) of K_vv (axis PITCH or ROLL) over [s_lo, s_hi] as targets.range_of, reusing the
+    weighted fit's samples [(s, both_entries(s))] (the ends among them) as the convex minimisation's
+    history; range_of when the ends were not sampled (degenerate interval)."""
+    hist = [(x, *both[axis]) for x, both in samples]
+    ends = {x: h[1:] for x, *h in ((x, x, *both[axis]) for x, both in samples) if x == s_lo or x == s_hi}
+    if len(ends) != 2:
+        return range_of((prob.laws, prob.lengths, prob.jac, prob.hess, prob.n, prob.tp, s_lo, s_hi), axis)
+    lo_v, hi_v = ends[s_lo], ends[s_hi]
+    prob.select(axis)
+    _, k_min = convex_min(prob.kvv, hist, s_lo, s_hi, lo_v, hi_v, TARGET_RTOL * max(1.0, lo_v[0], hi_v[0]))
+    return (min(k_min, lo_v[0], hi_v[0]), max(lo_v[0], hi_v[0]))
 
 
 def _preload_scale(laws, n) -> float:
@@ -288,7 +303,7 @@ def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[flo
     e_i is convex in q with its minimum e_i,min at F_i(q) = 0, so E >= e_i + sum_j≠i e_j,min and
     e_i(q) <= best - sum_j≠i e_j,min bounds q, hence τ_i and s. The q bounds come from Newton
     steps on e_i from the admissible deflection range inwards (monotone: they stay outside the
-    root, so the bound is conservative)."""
+    root, so the bound is conservative); e_i and F_i = -e_i' from one pair of chamber powers."""
     laws = table.laws
     e_sum = sum(law.energy_min for law in laws)
     lo, hi = -math.inf, math.inf
@@ -299,33 +314,53 @@ def _energy_bound(table, n, tp, best: float, newton_steps: int = 4) -> tuple[flo
         budget = best - (e_sum - law.energy_min)
         q0 = law.q_zero_force
         q_lo, _, q_hi, _ = table.bounds[i]
-        ends = []
+        da, db, ca, cb, mk, k1 = law.d_a, law.d_b, law.c_a, law.c_b, -law.kappa, law.kappa - 1.0
+        e0 = ca * law.e_a0 + cb * law.e_b0
+        forces = []
         for q, side in ((q_lo, -1.0), (q_hi, 1.0)):  # e'(q) = -F(q); the root lies between q0 and q
             if (q - q0) * side > 0.0:
                 for _ in range(newton_steps):
-                    e = law.energy(q)
+                    pa = ca * (da + q) ** mk
+                    pb = cb * (db - q) ** mk
+                    e = (pa * (da + q) + pb * (db - q) - e0) / k1
                     if e <= budget:
                         break
-                    q += (e - budget) / law.force(q)
-            ends.append(q)
-        q1, q2 = min(ends[0], q0), max(ends[1], q0)
-        t_hi, t_lo = law.force(q1), law.force(q2)  # F decreasing
+                    q += (e - budget) / (pa - pb)
+            else:
+                q = q0
+            forces.append(ca * (da + q) ** mk - cb * (db - q) ** mk)
+        t_hi, t_lo = forces  # F decreasing: the force bounds of the deflection bounds
         a, b = (t_lo - tp[i]) / ni, (t_hi - tp[i]) / ni
         if ni < 0.0:
             a, b = b, a
-        lo, hi = max(lo, a), min(hi, b)
+        if a > lo:
+            lo = a
+        if b < hi:
+            hi = b
     return lo, hi
 
 
-def _energy_convex_on(laws, n, tp, lo: float, hi: float) -> bool:
-    """Whether E(s) is convex on [lo, hi]: every leg's force stays where its e(τ) is convex
-    (SpringLaw.energy_convex_forces), and E is a sum of those composed with affine τ_i(s)."""
+def _energy_convex_on(laws, n, tp, lo: float, hi: float, depth: int = 3) -> bool:
+    """Whether E(s) is convex on [lo, hi]. E'' = sum n_i² e_i''(τ_i) with e_i'' = d²e_i/dτ² (E is a
+    sum of the e_i composed with affine τ_i(s)): convex when every leg's force stays where its e(τ)
+    is convex (SpringLaw.energy_convex_forces), else when sum n_i² (lower bound of e_i'' over the
+    leg's force range, SpringLaw.energy_curvature_floor) > 0 on [lo, hi] or on both halves of it
+    (recursively, `depth` levels: the legs' worst cases lie at different preloads)."""
+    ranges = []
+    inside = True
     for law, ni, ti in zip(laws, n, tp):
         t_lo, t_hi = law.energy_convex_forces
         a, b = ti + lo * ni, ti + hi * ni
-        if not (t_lo <= min(a, b) and max(a, b) <= t_hi):
-            return False
-    return True
+        if a > b:
+            a, b = b, a
+        if inside and not (t_lo <= a and b <= t_hi):
+            inside = False
+        ranges.append((a, b))
+    if inside or sum(ni * ni * law.energy_curvature_floor(a, b) for law, ni, (a, b) in zip(laws, n, ranges)) > 0.0:
+        return True
+    mid = 0.5 * (lo + hi)
+    return depth > 0 and _energy_convex_on(laws, n, tp, lo, mid, depth - 1) and \
+        _energy_convex_on(laws, n, tp, mid, hi, depth - 1)
 
 
 def _min_max_force(tp, n, s_lo: float, s_hi: float) -> float:
