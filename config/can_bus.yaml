@@ -62,6 +62,27 @@ cycle:
   error_frames_fault: 5       # error frames within error_window that raise a bus fault (bus-off: at once)
   error_window: 1.0           # [s]
 
+homing:
+  # CiA 402 homing (mode 6) of the drives with incremental encoders (vsm_control.driver.homing): a drive
+  # counts from wherever its spindle stands at power-up, so the driver homes it before it is enabled (at
+  # activate, only the drives not yet homed; `vsm/home` re-homes every incremental drive). One drive at a
+  # time, everything else braked: a VSM leg with the ankle held by the braked control unit (its spring
+  # deflects by exactly the homing travel), then the control-unit legs with the VSM spindles braked.
+  # A drive stays homed until it loses power. Each device gives its home switch: `homing: {switch_position}`.
+  position_sensing: incremental   # incremental | absolute (absolute encoders: no homing); a device may override it
+  method: 19                      # 0x6098: home switch active on the positive side of its edge, no index pulse
+  speed_switch: 0.01              # [m/s] 0x6099:1 search for the switch edge
+  speed_zero: 0.002               # [m/s] 0x6099:2 back to the edge after passing it
+  acceleration: 0.1               # [m/s^2] 0x609A
+  # [m] largest travel of one drive's search (true travel: the counter's power-up offset does not move
+  # the spindle); beyond it the driver aborts (fault). Covers the distance from where a spindle rests at
+  # power-up (near the zero pose) to its switch. With the ankle held it is also the largest spring
+  # deflection homing causes: the driver refuses a search distance whose spring force (rig.yaml
+  # springs, from zero deflection) exceeds driver.yaml homing.max_force.
+  search_distance: 0.008
+  timeout: 5.0                    # [s] per drive, enable to homing attained
+  on_activate: true               # false: activate refuses to enable un-homed drives (home with vsm/home)
+
 pdo_profiles:
   # Spindle drive of a VSM leg: cyclic synchronous position (CSP, 0x6060 = 8).
   vsm_drive:
@@ -95,6 +116,7 @@ devices:
     pdo: vsm_drive
     identity: {vendor_id: 0x00000A5E, product_code: 0x00000402}
     scaling: {position: 1.0e-6}           # [m/count] 1 um per increment
+    homing: {switch_position: 0.301}   # [m] actuator coordinate of the home switch edge (to be measured on the rig)
   - name: vsm_leg_2
     role: vsm_drive
     leg: 1
@@ -103,6 +125,7 @@ devices:
     pdo: vsm_drive
     identity: {vendor_id: 0x00000A5E, product_code: 0x00000402}
     scaling: {position: 1.0e-6}
+    homing: {switch_position: 0.301}
   - name: vsm_leg_3
     role: vsm_drive
     leg: 2
@@ -111,6 +134,7 @@ devices:
     pdo: vsm_drive
     identity: {vendor_id: 0x00000A5E, product_code: 0x00000402}
     scaling: {position: 1.0e-6}
+    homing: {switch_position: 0.301}
   - name: load_leg_1
     role: load_drive
     leg: 0
@@ -121,6 +145,7 @@ devices:
     # Torque objects (0x6071/0x6077) of this linear drive are leg force in per mille of the rated force,
     # which the driver writes to 0x6076 (in mN) at configure.
     scaling: {position: 1.0e-6, rated_force: 1200.0}   # [m/count], [N]
+    homing: {switch_position: 0.281}   # [m] leg length at the home switch edge (zero-pose length 0.28 m)
   - name: load_leg_2
     role: load_drive
     leg: 1
@@ -129,6 +154,7 @@ devices:
     pdo: load_drive
     identity: {vendor_id: 0x00000A5E, product_code: 0x00000402}
     scaling: {position: 1.0e-6, rated_force: 1200.0}
+    homing: {switch_position: 0.281}
   - name: sensor_module
     role: measuring_module
     node_id: 10

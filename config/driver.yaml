@@ -19,15 +19,30 @@ command:
 feedback:
   force_margin: 0.0             # [N] added to rig.yaml's max_leg_force before the measured force faults
   pose_margin: 0.05             # [rad] measured pose beyond the work range by more than this: fault
-  # Cross-check of the sensors (analytic redundancy): the spring model's force for the measured pose
-  # and actuator positions, F(|d_i(x)| - q_a,i), against each measured leg force. A stuck or broken
-  # force or angle sensor shows up as a persistent mismatch.
-  plausibility_force_tolerance: 30.0   # [N]
-  plausibility_cycles: 10              # consecutive cycles beyond tolerance before the fault
+  # Cross-check of the sensors (analytic redundancy, vsm_control.driver.plausibility): each leg's spring
+  # model force for the measured pose and actuator positions, F_i(|d_i(x)| - q_a,i), against its measured
+  # (calibrated) leg force. A stuck, disconnected or broken force or angle sensor, or a rig file that does
+  # not describe the rig, shows up as a persistent mismatch. Admissible band, in proportion to what
+  # calibration leaves: floor + relative * |F_model| + the leg's calibrated seal friction (rig file
+  # calibration.seal_friction: the piston's Coulomb friction adds +-F to the gas force).
+  plausibility_force_tolerance: 10.0   # [N] floor: noise (0.5 N), quantisation and sampling skew of the readings
+  plausibility_relative_tolerance: 0.05  # [-] of |F_model|: residual gain, spring-law and geometry errors
+  plausibility_cycles: 10              # consecutive cycles beyond the band before the fault
 
 enable:
   timeout: 2.0                  # [s] activate/recover: all drives must reach OPERATION ENABLED in this time
   disable_timeout: 1.0          # [s] deactivate: quick stop + disable voltage must finish in this time
+
+homing:
+  # Homing (vsm_control.driver.homing; method, speeds, search distance: config/can_bus.yaml homing).
+  max_force: 250.0              # [N] any measured leg force (VSM or control unit) beyond this aborts homing (fault)
+
+tare:
+  # The Tare service vsm/tare (vsm_control.driver.tare): raw readings averaged in the tare state.
+  samples: 200                  # readings per channel when a request asks for 0
+  max_samples: 20000            # a larger request is refused
+  max_force_std: 5.0            # [N] a force channel noisier than this: the rig is not at rest, refused
+  max_angle_std: 0.002          # [rad]
 
 ros:
   # [Hz] RigState and joint_states (the one place this rate is set; the driver's rig_state_rate

@@ -38,6 +38,8 @@ TEST_TIMING = {"feedback_missed_cycles": 50, "heartbeat_timeout": 0.5}
 
 @dataclass
 class Harness:
+    """The driver cycle and the simulated rig of one test; `model` holds the rig's true state."""
+
     cfg: BusConfig
     limits: SafetyLimits
     rig: SimRig
@@ -86,8 +88,8 @@ class Harness:
 
 
 def home_actuator_positions(limits: SafetyLimits) -> np.ndarray:
-    law = limits.params.spring.law
-    return limits.params.zero_pose_lengths - law.deflection(0.0)
+    """q_a of the zero pose with every spring at zero force (each leg's own law, eq. 3.4)."""
+    return limits.params.zero_pose_lengths - np.array([law.deflection(0.0) for law in limits.params.laws])
 
 
 @functools.lru_cache(maxsize=None)
@@ -109,20 +111,29 @@ def _sim_velocity_limits() -> tuple[float, float]:
 
 @contextlib.contextmanager
 def rig_and_driver(enable: bool = True, limits: SafetyLimits | None = None, model=None,
-                   configure: bool = True, start_cycle: bool = True, **bus_overrides):
+                   configure: bool = True, start_cycle: bool = True, home: bool | None = None,
+                   truth=None, sensors=None, bus_config: BusConfig | None = None, **bus_overrides):
+    """`truth` (vsm_sim.truth.Truth): the simulated rig's own parameters and imperfections (default model
+    then the dynamic rig of the truth; the drives start with its encoder offsets); `sensors`: a sensor
+    noise model (vsm_sim.sensors.RigSensors); `bus_config`: instead of config/can_bus.yaml; `home`:
+    DriverSession.activate's (default can_bus.yaml homing.on_activate)."""
     channel = f"vsm-test-{os.getpid()}-{next(_channels)}"
     # The shared test machine preempts single threads for tens of ms at times; the loss limits
     # are widened so that only injected faults trip them (the tests read the limits from cfg).
     overrides = dict(TEST_TIMING)
     overrides.update(bus_overrides)
-    cfg = _base_config().with_overrides(interface="virtual", channel=channel, **overrides)
+    cfg = (bus_config or _base_config()).with_overrides(interface="virtual", channel=channel, **overrides)
     limits = default_limits() if limits is None else limits
+    if model is None and truth is not None:
+        from vsm_sim.physics import DynamicRig
+        model = DynamicRig(truth.params, imperfections=truth.imperfections)
     model = QuasiStaticRig(limits.params, *_sim_velocity_limits()) if model is None else model
-    rig = SimRig(cfg, model, bus=can.Bus(interface="virtual", channel=channel)).start()
+    rig = SimRig(cfg, model, bus=can.Bus(interface="virtual", channel=channel), sensors=sensors,
+                 imperfections=None if truth is None else truth.imperfections).start()
     faults = FaultInjector(rig, seed=1)
     session = None
     try:
-        session = bring_up(cfg, limits, configure=configure, start=start_cycle, enable=enable)
+        session = bring_up(cfg, limits, configure=configure, start=start_cycle, enable=enable, home=home)
         yield Harness(cfg, limits, rig, model, faults, session.bus, session.cycle)
     finally:
         if session is not None:

@@ -16,11 +16,16 @@ EXPECTED = {
     (S.RUNNING, Event.DISABLE): S.DISABLING, (S.DISABLING, Event.DRIVES_OFF): S.DISABLED,
     (S.RUNNING, Event.FAULT): S.FAULT, (S.FAULT, Event.RECOVER): S.RECOVERING,
     (S.RECOVERING, Event.FAULT_CLEARED): S.ENABLING, (S.RUNNING, Event.STOP): S.IDLE,
+    # commissioning: entered from DISABLED only, left back to it (a homing drive may be stopped)
+    (S.DISABLED, Event.HOME): S.HOMING, (S.HOMING, Event.HOMING_DONE): S.DISABLED,
+    (S.HOMING, Event.DISABLE): S.DISABLING, (S.HOMING, Event.FAULT): S.FAULT,
+    (S.DISABLED, Event.TARE): S.TARE, (S.TARE, Event.TARE_DONE): S.DISABLED,
 }
 
 
 def test_states_read_as_the_strings_rigstate_and_diagnostics_show():
-    assert [str(s) for s in S] == ["IDLE", "DISABLED", "ENABLING", "RUNNING", "DISABLING", "FAULT", "RECOVERING"]
+    assert [str(s) for s in S] == ["IDLE", "DISABLED", "ENABLING", "RUNNING", "DISABLING", "FAULT", "RECOVERING",
+                                   "HOMING", "TARE"]
     assert S.RUNNING == "RUNNING" and f"{S.FAULT}" == "FAULT" and "%s" % S.DISABLED == "DISABLED"
 
 
@@ -50,6 +55,11 @@ def test_every_pair_outside_the_table_is_refused():
             transition(state, event)
     assert refused == len(S) * len(Event) - len(TRANSITIONS) > 0
     assert (S.IDLE, Event.ENABLE) not in TRANSITIONS and (S.DISABLED, Event.DISABLE) not in TRANSITIONS
+    # neither commissioning state enables a drive, and neither is entered while drives run
+    for state in (S.HOMING, S.TARE):
+        assert (state, Event.ENABLE) not in TRANSITIONS
+    for event in (Event.HOME, Event.TARE):
+        assert (S.RUNNING, event) not in TRANSITIONS and (S.FAULT, event) not in TRANSITIONS
 
 
 @pytest.mark.parametrize("state", [S.FAULT, S.DISABLING])

@@ -41,6 +41,12 @@ law, or a truth file's own true values and imperfections (vsm_sim.truth); sim.ya
   F_lu = k (p - L_lu(x)) + c (p' - L_lu'). Position mode: carriage servo as above.
   Force mode: the leg force follows a first-order force loop to the target, minus the drive's
   speed limiter beyond its velocity limit.
+* Workshop fixtures (set_fixtures; vsm_interfaces/SetFixture, the tare state of commissioning):
+  vent_springs (both chambers of every spring open: no gas force, the seals' friction and the end
+  stops remain; closing them refills the chambers to the truth's p0 at q_f = 0, so the spring law is
+  the truth's again), detach_load_unit (the control unit's legs unpinned: no load-unit force; pinned
+  again where they stand, at zero force), pin_ankle (the pose held at zero, rates zero; the technician
+  moves the ankle there: with the control unit attached and braked that meets its rigid legs).
 * Integrator: classical RK4 with a fixed step h = cycle_time / substeps (2 ms / 2 = 1 ms default).
   Stability: RK4 is stable for |lambda h| < 2.78 on the imaginary axis. The stiffest modes are the
   load-unit legs in position mode or braked (k = 2e6 N/m on the reflected end-effector inertia,
@@ -159,6 +165,9 @@ class DynamicRig:
         self._init_gains()
 
         # inputs (mutable lists, read by the derivative kernel)
+        self._vented = False
+        self._detached = False
+        self._pinned = False
         self._enabled = [False] * N_DRIVES
         self._lu_mode = "force"
         self._tau_ext = [0.0, 0.0]
@@ -329,6 +338,25 @@ class DynamicRig:
         self._tau_ext = [float(v) for v in self._checked_vector(torque, 2, "external torque")]
         self._out = self._outputs(self._y)
 
+    def set_fixtures(self, vent_springs: bool, detach_load_unit: bool, pin_ankle: bool) -> None:
+        """The workshop fixtures of commissioning (module docstring); each applies until set False."""
+        y = self._y
+        if self._detached and not detach_load_unit:
+            # pinned again where the legs stand: carriages (braked or held) at zero leg force
+            lu_len = self._geometry(y[_IX], y[_IX + 1])[2]
+            for j in range(N_LU):
+                y[_IP + j] = lu_len[j]
+                y[_IVP + j] = 0.0
+                y[_IFF + j] = 0.0
+        if pin_ankle:
+            y[_IX] = y[_IX + 1] = y[_IV] = y[_IV + 1] = 0.0
+        self._vented, self._detached, self._pinned = bool(vent_springs), bool(detach_load_unit), bool(pin_ankle)
+        self._out = self._outputs(y)
+
+    @property
+    def fixtures(self) -> dict[str, bool]:
+        return {"vent_springs": self._vented, "detach_load_unit": self._detached, "pin_ankle": self._pinned}
+
     def set_drives_enabled(self, enabled) -> None:
         """Per drive (3 VSM + 2 load unit): True = follows its target; False = brake holds."""
         arr = np.asarray(enabled)
@@ -408,6 +436,8 @@ class DynamicRig:
                 dy[_ITH + 2 * i + 1] = km1 * thb * qfd / lb_ + (1.0 - thb) * inv_tau
             else:
                 force = law.force(q_f)
+            if self._vented:
+                force = 0.0         # chambers open to ambient (fixture)
             if q_f > d0:            # piston on its end stop (reachable only with dead volume)
                 force -= k_stop * (q_f - d0)
             elif q_f < -d0:
@@ -446,11 +476,14 @@ class DynamicRig:
                 f = y[_IFF + j] - self.sim.load_unit_speed_limiter_gain * over
                 fl = lud.force_limit
                 f = fl if f > fl else (-fl if f < -fl else f)
+                if self._detached:
+                    f = 0.0
                 dy[_IFF + j] = self._lu_wf * (self._lu_force_target[j] - y[_IFF + j])
             else:
                 p = y[_IP + j]
                 vp = y[_IVP + j] if en else 0.0
-                f = k_leg * (p - lu_len[j]) + self._lu_damping[j] * (vp - ld)
+                # detached (fixture): the leg is unpinned from the end-effector and carries nothing
+                f = 0.0 if self._detached else k_leg * (p - lu_len[j]) + self._lu_damping[j] * (vp - ld)
                 if en:
                     v_cmd = self._lu_wp * (self._lu_pos_target[j] - p)
                     vl = lud.velocity_limit
@@ -480,8 +513,11 @@ class DynamicRig:
         q[j_idx] += 0.5 * dm_kk * vk * vk
         m00, m01, m11 = self._m_entries(xj)
         det = m00 * m11 - m01 * m01
-        dy[2] = (m11 * q[0] - m01 * q[1]) / det
-        dy[3] = (m00 * q[1] - m01 * q[0]) / det
+        if self._pinned:            # the ankle pinned at zero (fixture): the pin takes every torque
+            dy[0] = dy[1] = 0.0
+        else:
+            dy[2] = (m11 * q[0] - m01 * q[1]) / det
+            dy[3] = (m00 * q[1] - m01 * q[0]) / det
         return dy, lengths, leg_forces, lu_len, lu_forces, lu_rates, drive_forces
 
     def _rk4(self, y, h):

@@ -1,9 +1,13 @@
 """The simulated rig's ROS side (`vsm_sim rig --ros`): a test backend's control panel.
 
-Node `vsm_sim_rig`, service `vsm_sim/inject_fault` (vsm_interfaces/InjectFault): faults injected
-into the frames and readings of the running SimRig through vsm_sim.faults.FaultInjector, every
-request validated first (vsm_sim.fault_requests; a refusal is success=False with the reason). The
-rig's CAN side is unaffected by this node; the driver sees the faults only on the bus.
+Node `vsm_sim_rig`:
+  srv vsm_sim/inject_fault (vsm_interfaces/InjectFault): faults injected into the frames and readings
+      of the running SimRig through vsm_sim.faults.FaultInjector, every request validated first
+      (vsm_sim.fault_requests; a refusal is success=False with the reason);
+  srv vsm_sim/set_fixture (vsm_interfaces/SetFixture): the workshop fixtures of commissioning (vented
+      springs, detached control unit, pinned ankle) on the rig model (SimRig.set_fixture; the dynamic
+      model has them, the quasi-static one answers success=False).
+The rig's CAN side is unaffected by this node; the driver sees the faults and fixtures only on the bus.
 """
 from __future__ import annotations
 
@@ -14,12 +18,14 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from vsm_interfaces.srv import InjectFault
+from vsm_interfaces.srv import InjectFault, SetFixture
 
 from .fault_requests import FaultRequest, FaultRequestError, channel_full_scales, max_error_frames, validate_request
 from .faults import FaultInjector
 
 DEFAULT_EMCY = 0x2310   # continuous overcurrent
+INJECT_FAULT_SERVICE = "vsm_sim/inject_fault"
+SET_FIXTURE_SERVICE = "vsm_sim/set_fixture"
 
 
 class RigFaultService(Node):
@@ -30,7 +36,21 @@ class RigFaultService(Node):
         rig = injector.rig
         self._limits = dict(channels=channel_full_scales(rig.module), drives=[d.name for d in rig.drives],
                             node_ids=[d.node_id for d in rig.devices], max_error_frames=max_error_frames())
-        self.create_service(InjectFault, "vsm_sim/inject_fault", self._on_inject)
+        self.create_service(InjectFault, INJECT_FAULT_SERVICE, self._on_inject)
+        self.create_service(SetFixture, SET_FIXTURE_SERVICE, self._on_set_fixture)
+
+    def _on_set_fixture(self, request, response):
+        """Set the three fixture flags at once (each stays until set false); a model without fixtures
+        or a failing change answers success=False with the reason."""
+        try:
+            state = self.injector.rig.set_fixture(request.vent_springs, request.detach_load_unit, request.pin_ankle)
+            response.success = True
+            response.message = "fixtures: " + ", ".join(f"{k} {'on' if v else 'off'}" for k, v in state.items())
+            self.get_logger().warning(response.message)
+        except Exception as exc:      # a request must not end the service (or the rig)
+            response.success, response.message = False, f"refused: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"SetFixture {response.message}")
+        return response
 
     def _inject(self, req: FaultRequest):
         inj = self.injector

@@ -29,13 +29,26 @@ TARGET_TORQUE = 0x6071
 MOTOR_RATED_TORQUE = 0x6076
 TORQUE_ACTUAL = 0x6077
 TARGET_POSITION = 0x607A
+HOME_OFFSET = 0x607C              # [counts] position actual value at the home position (CiA 402-2)
 SOFTWARE_POSITION_LIMIT = 0x607D
+HOMING_METHOD = 0x6098
+HOMING_SPEEDS = 0x6099            # sub 1: search for the switch, sub 2: search for zero [counts/s]
+HOMING_SPEED_SWITCH = 1
+HOMING_SPEED_ZERO = 2
+HOMING_ACCELERATION = 0x609A      # [counts/s^2]
 SUPPORTED_DRIVE_MODES = 0x6502
 
 # ---- modes of operation (0x6060 / 0x6061) -------------------------------------------------------
+MODE_HOMING = 6  # homing mode (HM)
 MODE_CSP = 8     # cyclic synchronous position
 MODE_CST = 10    # cyclic synchronous torque (leg force on these linear drives)
-SUPPORTED_MODE_BIT = {MODE_CSP: 1 << 7, MODE_CST: 1 << 9}
+SUPPORTED_MODE_BIT = {MODE_HOMING: 1 << 5, MODE_CSP: 1 << 7, MODE_CST: 1 << 9}
+
+# ---- homing methods (0x6098, CiA 402-2): home switch without index pulse, the home position at the
+# switch edge; the initial direction follows the switch state (active: move off it, inactive: toward it)
+HOMING_POSITIVE_SWITCH = 19      # the switch is active on the positive side of its edge (q >= q_switch)
+HOMING_NEGATIVE_SWITCH = 21      # active on the negative side (q <= q_switch)
+HOMING_METHODS = (HOMING_POSITIVE_SWITCH, HOMING_NEGATIVE_SWITCH)
 
 # ---- states (canopen's names) -------------------------------------------------------------------
 NOT_READY_TO_SWITCH_ON = "NOT READY TO SWITCH ON"
@@ -62,6 +75,7 @@ CW_SWITCH_ON = State402.CW_SWITCH_ON                  # 0x0007
 CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED   # 0x000F
 CW_FAULT_RESET = State402.CW_SWITCH_ON_DISABLED       # 0x0080 (bit 7, acts on the rising edge)
 CW_FAULT_RESET_BIT = 0x0080
+CW_HOMING_START_BIT = 0x0010     # bit 4 in homing mode: a rising edge starts homing, 0 halts it
 
 #: Controlword that keeps a drive in the state it is in.
 HOLD_CONTROLWORD = {
@@ -89,6 +103,8 @@ SW_REMOTE = 1 << 9
 SW_TARGET_REACHED = 1 << 10
 SW_INTERNAL_LIMIT = 1 << 11
 SW_FOLLOWS_COMMAND = 1 << 12    # CSP/CST: drive follows the command value
+SW_HOMING_ATTAINED = 1 << 12    # homing mode: homing completed (the position is referenced)
+SW_HOMING_ERROR = 1 << 13       # homing mode: homing failed
 
 #: Statusword state bits (pattern of CiA 402 table 30) the simulated drive reports per state.
 STATE_STATUSWORD = {

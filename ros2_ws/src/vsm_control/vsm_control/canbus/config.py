@@ -20,6 +20,7 @@ from canopen.objectdictionary import ObjectDictionary
 
 from vsm_control.config import ConfigError, config_path, integer, require, section_integer, section_number
 
+from . import cia402
 from .errors import CanBusError
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
@@ -32,6 +33,11 @@ ROLES = (ROLE_VSM_DRIVE, ROLE_LOAD_DRIVE, ROLE_MEASURING_MODULE)
 
 #: Sensor channel quantities of the measuring module.
 QUANTITIES = ("vsm_leg_force", "load_leg_force", "pitch", "roll")
+
+#: How a drive knows its position after power-up (can_bus.yaml homing.position_sensing).
+INCREMENTAL = "incremental"      # counts from wherever it stands at power-up: homed before it is enabled
+ABSOLUTE = "absolute"            # reports the actuator coordinate from power-up: never homed
+POSITION_SENSING = (INCREMENTAL, ABSOLUTE)
 
 #: A classic CAN frame carries at most 8 data bytes (64 bits of PDO mapping).
 CLASSIC_CAN_MAX_BITS = 64
@@ -95,6 +101,21 @@ class ChannelConfig:
 
 
 @dataclass(frozen=True)
+class HomingConfig:
+    """The global `homing:` section: CiA 402 homing (mode 6) of the incremental drives, a step of the
+    driver before enable (vsm_control.driver.homing). SI units; the driver converts to counts."""
+
+    position_sensing: str       # the drives' default: incremental | absolute (a device may override it)
+    method: int                 # 0x6098, one of cia402.HOMING_METHODS
+    speed_switch: float         # [m/s] 0x6099:1 search for the home switch
+    speed_zero: float           # [m/s] 0x6099:2 back to the switch edge
+    acceleration: float         # [m/s^2] 0x609A
+    search_distance: float      # [m] the driver aborts a drive's homing beyond this travel
+    timeout: float              # [s] per drive
+    on_activate: bool           # activate homes the incremental drives that are not homed
+
+
+@dataclass(frozen=True)
 class DeviceConfig:
     name: str
     role: str
@@ -110,6 +131,13 @@ class DeviceConfig:
     position_scale: float | None = None     # [m/count]
     rated_force: float | None = None        # [N], 1000 per mille of the torque objects
     channels: tuple[ChannelConfig, ...] = ()
+    position_sensing: str = ABSOLUTE        # drives: incremental | absolute (homing.position_sensing)
+    switch_position: float | None = None    # [m] actuator coordinate of the home switch edge (incremental drives)
+
+    @property
+    def incremental(self) -> bool:
+        """True for a drive that must be homed before it is enabled."""
+        return self.is_drive and self.position_sensing == INCREMENTAL
 
     @property
     def is_drive(self) -> bool:
@@ -161,6 +189,7 @@ class BusConfig:
     error_frames_fault: int
     error_window: float
     devices: tuple[DeviceConfig, ...]
+    homing: HomingConfig
     source: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
 
@@ -272,7 +301,34 @@ def _optional_positive(mapping: Mapping[str, Any], key: str, where: str) -> floa
     return None if mapping.get(key) is None else section_number(mapping, key, where, positive=True)
 
 
-def _parse_device(d: Mapping[str, Any], i: int, profiles: Any, base_dir: Path) -> DeviceConfig:
+def _position_sensing(value: Any, where: str) -> str:
+    if value not in POSITION_SENSING:
+        raise BusConfigError(f"{where}: position_sensing must be one of {POSITION_SENSING}, got {value!r}")
+    return str(value)
+
+
+def _parse_homing(raw: Mapping[str, Any]) -> HomingConfig:
+    hm = require(raw, "homing", "can_bus")
+    method = section_integer(hm, "method", "homing")
+    if method not in cia402.HOMING_METHODS:
+        raise BusConfigError(f"homing.method: {method} not supported (one of {cia402.HOMING_METHODS}: "
+                             "home switch without index pulse, CiA 402-2)")
+    on_activate = hm.get("on_activate", True)
+    if not isinstance(on_activate, bool):
+        raise BusConfigError(f"homing.on_activate: must be true or false, got {on_activate!r}")
+    return HomingConfig(
+        position_sensing=_position_sensing(require(hm, "position_sensing", "homing"), "homing"),
+        method=method,
+        speed_switch=section_number(hm, "speed_switch", "homing", positive=True),
+        speed_zero=section_number(hm, "speed_zero", "homing", positive=True),
+        acceleration=section_number(hm, "acceleration", "homing", positive=True),
+        search_distance=section_number(hm, "search_distance", "homing", positive=True),
+        timeout=section_number(hm, "timeout", "homing", positive=True),
+        on_activate=on_activate)
+
+
+def _parse_device(d: Mapping[str, Any], i: int, profiles: Any, base_dir: Path,
+                  homing: HomingConfig) -> DeviceConfig:
     name = str(require(d, "name", f"devices[{i}]"))
     where = f"device {name}"
     role = str(require(d, "role", where))
@@ -298,6 +354,11 @@ def _parse_device(d: Mapping[str, Any], i: int, profiles: Any, base_dir: Path) -
     for c in channels:
         if c.quantity not in QUANTITIES:
             raise BusConfigError(f"{where}: channel {c.name}: unknown quantity {c.quantity!r}")
+    dev_homing = d.get("homing") or {}
+    if not isinstance(dev_homing, Mapping):
+        raise BusConfigError(f"{where}.homing: must be a mapping")
+    sensing = _position_sensing(dev_homing.get("position_sensing", homing.position_sensing), f"{where}.homing")
+    switch = dev_homing.get("switch_position")
     return DeviceConfig(
         name=name, role=role, node_id=node_id, eds=eds, pdo_profile=profile_name,
         rpdos=_parse_pdos(profile.get("rpdo"), "rpdo", node_id, where),
@@ -309,6 +370,9 @@ def _parse_device(d: Mapping[str, Any], i: int, profiles: Any, base_dir: Path) -
         position_scale=_optional_positive(scaling, "position", f"{where}.scaling"),
         rated_force=_optional_positive(scaling, "rated_force", f"{where}.scaling"),
         channels=channels,
+        position_sensing=sensing,
+        switch_position=None if switch is None else section_number(dev_homing, "switch_position", f"{where}.homing",
+                                                                   positive=True),
     )
 
 
@@ -330,7 +394,9 @@ def _parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | Non
     cyc = require(raw, "cycle", "can_bus")
     wake = require(cyc, "wake", "cycle")
     profiles = require(raw, "pdo_profiles", "can_bus")
-    devices = tuple(_parse_device(d, i, profiles, base_dir) for i, d in enumerate(require(raw, "devices", "can_bus")))
+    homing = _parse_homing(raw)
+    devices = tuple(_parse_device(d, i, profiles, base_dir, homing)
+                    for i, d in enumerate(require(raw, "devices", "can_bus")))
 
     def positive(section, key, where):
         return section_number(section, key, where, positive=True)
@@ -371,6 +437,7 @@ def _parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | Non
         error_frames_fault=count(cyc, "error_frames_fault", "cycle"),
         error_window=positive(cyc, "error_window", "cycle"),
         devices=devices,
+        homing=homing,
         source=source,
     )
 
@@ -398,6 +465,8 @@ def _validate_bus(cfg: BusConfig) -> None:
                 raise BusConfigError(f"{d.name}: drives need scaling.position [m/count]")
             if d.modes_of_operation is None:
                 raise BusConfigError(f"{d.name}: drive profile needs modes_of_operation")
+        if d.incremental and d.switch_position is None:
+            raise BusConfigError(f"{d.name}: an incremental drive needs homing.switch_position [m] (its home switch)")
         if d.role == ROLE_LOAD_DRIVE and d.rated_force is None:
             raise BusConfigError(f"{d.name}: load drives need scaling.rated_force [N]")
         if d.role == ROLE_MEASURING_MODULE:

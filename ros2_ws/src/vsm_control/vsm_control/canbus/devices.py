@@ -277,7 +277,8 @@ class RemoteDrive(RemoteDevice):
         self.check_identity()
         self.configure_communication()
         supported = self._sdo_read(cia402.SUPPORTED_DRIVE_MODES)
-        wanted = [cia402.MODE_CSP] + ([cia402.MODE_CST] if self.supports_force else [])
+        wanted = [cia402.MODE_CSP] + ([cia402.MODE_CST] if self.supports_force else []) + \
+            ([cia402.MODE_HOMING] if self.cfg.incremental else [])
         for mode in wanted:
             if not supported & cia402.SUPPORTED_MODE_BIT[mode]:
                 raise DeviceConfigurationError(f"{self.name}: drive does not support mode {mode} "
@@ -289,7 +290,20 @@ class RemoteDrive(RemoteDevice):
             lo, hi = position_limits
             self._sdo_write(cia402.SOFTWARE_POSITION_LIMIT, 1, to_counts(lo, self.position_scale))
             self._sdo_write(cia402.SOFTWARE_POSITION_LIMIT, 2, to_counts(hi, self.position_scale))
+        if self.cfg.incremental:
+            self.configure_homing()
         self.set_mode_sdo(self.cfg.modes_of_operation)
+
+    def configure_homing(self) -> None:
+        """Homing parameters (CiA 402-2, config/can_bus.yaml homing): method 0x6098, home offset 0x607C
+        = the switch's actuator coordinate in counts (so after homing the position actual value is the
+        actuator coordinate q_a), speeds 0x6099 [counts/s] and acceleration 0x609A [counts/s^2]."""
+        hm, scale = self.bus_cfg.homing, self.position_scale
+        self._sdo_write(cia402.HOMING_METHOD, 0, hm.method)
+        self._sdo_write(cia402.HOME_OFFSET, 0, to_counts(self.cfg.switch_position, scale))
+        self._sdo_write(cia402.HOMING_SPEEDS, cia402.HOMING_SPEED_SWITCH, round(hm.speed_switch / scale))
+        self._sdo_write(cia402.HOMING_SPEEDS, cia402.HOMING_SPEED_ZERO, round(hm.speed_zero / scale))
+        self._sdo_write(cia402.HOMING_ACCELERATION, 0, round(hm.acceleration / scale))
 
     def set_mode_sdo(self, mode: int) -> None:
         """Set 0x6060 and check 0x6061 (canopen's op_mode setter swallows errors)."""

@@ -1,8 +1,10 @@
 """Bringing the driver up on a bus and down again: the one place the sequence is written.
 
-  bring_up    = DriverSession.open     bus-load check, connect, SDO configuration of every device
-                                       (identity, heartbeat, PDOs, modes, limits), the cycle created
-              + DriverSession.activate NMT operational, SYNC cycle started, every drive enabled
+  bring_up    = DriverSession.open     bus-load check, homing search distance against the springs,
+                                       connect, SDO configuration of every device (identity,
+                                       heartbeat, PDOs, modes, limits, homing), the cycle created
+              + DriverSession.activate NMT operational, SYNC cycle started, the incremental drives
+                                       not yet homed homed (driver.homing), every drive enabled
   bring_down  = DriverSession.deactivate  quick stop + voltage off, cycle stopped, NMT pre-operational
               + DriverSession.close       cycle stopped if still running, bus closed
 
@@ -25,6 +27,7 @@ from vsm_control.canbus.config import BusConfig
 from vsm_control.canbus.network import RigBus
 
 from .cycle import DriverCycle
+from .homing import HomingResult, check_search_distance, home_drives
 from .safety import SafetyLimits
 from .states import DriverFault
 
@@ -44,6 +47,7 @@ class DriverSession:
              clock: Callable[[], float] = time.monotonic) -> "DriverSession":
         """Refuse an overloaded configuration (BusOverloadError), connect, configure every device
         over SDO (unless `configure` is False) and create the cycle (not started). Nothing enabled."""
+        check_search_distance(cfg.homing, limits)        # ValueError: homing could overload a spring
         bus = RigBus(cfg, clock=clock, check_load=check_load)
         try:
             bus.open()
@@ -59,13 +63,29 @@ class DriverSession:
     def cfg(self) -> BusConfig:
         return self.bus.cfg
 
-    def activate(self, enable: bool = True) -> None:
-        """NMT operational, SYNC cycle started, then (with `enable`) every drive OPERATION ENABLED
-        at its measured position (DriverFault with the reason when that fails)."""
+    def activate(self, enable: bool = True, home: bool | None = None) -> list[HomingResult]:
+        """NMT operational, SYNC cycle started, then (with `home`, default can_bus.yaml homing.on_activate)
+        the incremental drives that are not homed homed, then (with `enable`) every drive OPERATION
+        ENABLED at its measured position (DriverFault with the reason when that fails: an un-homed
+        incremental drive is never enabled). Returns the homing results."""
         self.bus.start_nodes()
         self.cycle.start()
+        home = self.cfg.homing.on_activate if home is None else home
+        results = home_drives(self.bus, self.cycle) if home else []
         if enable:
             self.cycle.enable()
+        return results
+
+    def rehome(self) -> list[HomingResult]:
+        """Home every incremental drive again (vsm/home): the drives switched off, each homed, then
+        enabled again if they were (DriverFault with the reason)."""
+        was_running = self.cycle.state == "RUNNING"
+        if was_running:
+            self.cycle.disable()
+        results = home_drives(self.bus, self.cycle, force=True)
+        if was_running:
+            self.cycle.enable()
+        return results
 
     def deactivate(self) -> tuple[bool, str]:
         """Quick stop, then voltage off on every drive; cycle stopped; NMT pre-operational.
@@ -93,13 +113,14 @@ class DriverSession:
 
 
 def bring_up(cfg: BusConfig, limits: SafetyLimits, *, configure: bool = True, start: bool = True,
-             enable: bool = True, check_load: bool = True) -> DriverSession:
-    """Open and configure (DriverSession.open), then with `start` activate (with `enable`: drives
-    enabled). On any error everything opened so far is closed again."""
+             enable: bool = True, home: bool | None = None, check_load: bool = True) -> DriverSession:
+    """Open and configure (DriverSession.open), then with `start` activate (`home`: see
+    DriverSession.activate; with `enable`: drives enabled). On any error everything opened so far is
+    closed again."""
     session = DriverSession.open(cfg, limits, configure=configure, check_load=check_load)
     if start:
         try:
-            session.activate(enable=enable)
+            session.activate(enable=enable, home=home)
         except BaseException:
             bring_down(session)
             raise

@@ -14,8 +14,10 @@ No SDO inside the cycle. Commands are validated on arrival (CommandRejected, not
 
 States (driver.states.DriverState): IDLE (no cycle) -> DISABLED -> ENABLING -> RUNNING; FAULT (every
 drive quick-stops, then voltage off: stop category 1) until recover(); DISABLING -> DISABLED
-(deactivate). Drives are only enabled by enable()/recover(): before them the cycle only tracks
-the measured positions. Thread set-up: driver.realtime; benchmark samples: driver.cycle_stats.
+(deactivate); the commissioning states HOMING and TARE (driver.commissioning). Drives are only
+enabled by enable()/recover(), and only when every incremental drive is homed: before them the
+cycle only tracks the measured positions. Feedback is corrected by the rig file's calibration
+(driver.corrections) before any check. Thread set-up: driver.realtime; benchmark samples: driver.cycle_stats.
 Units SI; drive order: 3 VSM drives (legs 0..2), then the 2 load-unit drives.
 """
 from __future__ import annotations
@@ -33,6 +35,8 @@ from vsm_control.canbus import cia402
 from vsm_control.canbus.network import RigBus
 from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, to_counts
 
+from .commissioning import CommissioningSteps
+from .corrections import SensorCorrection
 from .cycle_stats import TimingSamples
 from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fault
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
@@ -53,7 +57,7 @@ REACTION_PENDING = "fault reaction still in progress"
 __all__ = ["CycleSnapshot", "DriveStatus", "DriverCycle", "DriverFault", "DriverState"]   # re-exported for callers
 
 
-class DriverCycle:
+class DriverCycle(CommissioningSteps):
     """The cycle thread and the driver's state machine around it."""
 
     def __init__(self, bus: RigBus, limits: SafetyLimits, clock: Callable[[], float] = time.monotonic,
@@ -104,6 +108,16 @@ class DriverCycle:
         self._measurement: Measurement | None = None
         self._sensor_age = math.inf
         self._warnings: tuple[str, ...] = ()
+        # commissioning (driver.commissioning): sensor corrections, referenced drives, homing, tare
+        self._correction = SensorCorrection(limits.params.calibration)
+        self._raw_measurement: Measurement | None = None
+        self._sample_stamp = -math.inf
+        #: per drive (cycle order): its position is referenced (absolute encoder, or homed)
+        self.referenced = [not d.cfg.incremental for d in bus.drives]
+        self._homing = None
+        self._tare = None
+        self._tare_monitor = FeedbackMonitor(limits)
+        self._tare_blocker = ""
         self.waiter = DeadlineWaiter(WakeMarginPolicy.from_bus_config(self.cfg, self.period), clock=clock)
 
     # ---- public API (thread-safe) -------------------------------------------------------------
@@ -142,10 +156,13 @@ class DriverCycle:
         """Bring every drive to OPERATION ENABLED with its target synchronised to its measured
         position. Raises DriverFault with the reason when it fails."""
         timeout = timeout or self.limits.enable_timeout
-        self._wait_feedback(timeout)
+        self.wait_feedback(timeout)
         with self._lock:
             if self._state == S.FAULT:
                 raise DriverFault(f"in FAULT ({self.fault_reason}): use recover")
+            if self._state in (S.HOMING, S.TARE):
+                raise DriverFault(f"driver in {self._state}: finish it first")
+            self._check_referenced()
             self._begin_enable(Event.ENABLE)
         self._wait_for((S.RUNNING,), timeout, "enable")
 
@@ -170,6 +187,8 @@ class DriverCycle:
         does the same; this waits until every drive reports SWITCH ON DISABLED (or FAULT)."""
         timeout = timeout or self.limits.disable_timeout
         with self._lock:
+            if self._state == S.TARE:
+                self._apply(Event.TARE_DONE)       # drives are off already
             if self._state in (S.IDLE, S.DISABLED):
                 return
             faulted = self._state == S.FAULT
@@ -300,7 +319,7 @@ class DriverCycle:
                 error_frames_recent=self.bus.errors.recent(now), error_frames_total=self.bus.errors.total,
                 send_errors=self.bus.errors.send_errors,
                 bus_load=self.bus.load.load_fraction if self.bus.load else math.nan,
-                warnings=self._warnings)
+                warnings=self._warnings, homed=tuple(self.referenced))
 
     # ---- state helpers (lock held) ------------------------------------------------------------
     def _apply(self, event: Event) -> None:
@@ -319,8 +338,15 @@ class DriverCycle:
             return f"driver in FAULT ({self.fault_reason}): command ignored until recover"
         return f"drives not enabled (driver {self._state}): command ignored"
 
-    def _wait_feedback(self, timeout: float) -> None:
-        """Before enabling: every device's cyclic TPDOs must be arriving."""
+    def _check_referenced(self) -> None:
+        missing = [c.drive.name for c, ok in zip(self._ctl, self.referenced) if not ok]
+        if missing:
+            raise DriverFault(f"not homed: {', '.join(missing)} (incremental encoders count from where the "
+                              "spindle stood at power-up; activate homes them, or call vsm/home)")
+
+    def wait_feedback(self, timeout: float | None = None) -> None:
+        """Before enabling or homing: every device's cyclic TPDOs must be arriving."""
+        timeout = timeout or self.limits.enable_timeout
         if not self.running:
             raise DriverFault("the cycle is not running")
         deadline = self.clock() + timeout
@@ -378,6 +404,9 @@ class DriverCycle:
         for c in self._ctl:
             if c.drive.heartbeat.boot_ups != c.boot_ups:
                 return f"{c.drive.name} rebooted since configure: deactivate, cleanup and configure again"
+        missing = [c.drive.name for c, ok in zip(self._ctl, self.referenced) if not ok]
+        if missing:
+            return f"not homed: {', '.join(missing)} (deactivate, then activate homes them)"
         if not self.bus.receive_thread_alive():
             return "the bus receive thread died: deactivate, cleanup and configure again"
         if self.bus.errors.bus_off_at is not None and now - self.bus.errors.bus_off_at < self.cfg.error_window:
@@ -387,7 +416,7 @@ class DriverCycle:
         if stale:
             return stale
         if self._measurement is not None:
-            problem = FeedbackMonitor(self.limits).check(self._measurement)
+            problem = FeedbackMonitor(self.limits).check(self._measurement, self.referenced)
             if problem and "implausible" not in problem:
                 return problem
         # Every drive must have finished the fault reaction (quick stop, then voltage off) and said
@@ -463,9 +492,10 @@ class DriverCycle:
             reason = self._detect_fault(now)
             if reason:
                 self._fault(reason)
-        elif self._state == S.DISABLED:
-            # Drives are off: report, do not latch (in FAULT nothing more is checked).
-            inactive_problem = self._detect_fault(now)
+        elif self._state in (S.DISABLED, S.TARE):
+            # Drives are off: report, do not latch (in FAULT nothing more is checked). TARE: the
+            # fixtures make the spring-model cross-check wrong by design (driver.commissioning).
+            inactive_problem = self._detect_fault(now, cross_check=self._state != S.TARE)
         self._advance_state(now)
         if inactive_problem:
             self._warnings = self._warnings + (inactive_problem,)
@@ -487,9 +517,13 @@ class DriverCycle:
         read = self._sensors.read(self._vsm, self._load)
         if read is None:
             return
-        measurement, oldest = read
+        raw, oldest = read
         self._sensor_age = self.clock() - oldest
-        self._measurement = measurement
+        self._raw_measurement = raw
+        self._measurement = self._correction.apply(raw)
+        new_sample, self._sample_stamp = oldest != self._sample_stamp, oldest
+        if self._tare is not None or self._state == S.TARE:
+            self._watch_tare(raw, new_sample)
 
     def _observe(self, now: float) -> FeedbackView:
         bus, errors = self.bus, self.bus.errors
@@ -504,8 +538,9 @@ class DriverCycle:
                                      c.drive.heartbeat.boot_ups != c.boot_ups) for c in self._ctl),
             stale_feedback=self._loss.stale(now), has_measurement=self._measurement is not None)
 
-    def _detect_fault(self, now: float) -> str:
-        return detect_fault(self._observe(now), self.cfg, self._state) or self.monitor.check(self._measurement) or ""
+    def _detect_fault(self, now: float, cross_check: bool = True) -> str:
+        return (detect_fault(self._observe(now), self.cfg, self._state)
+                or self.monitor.check(self._measurement, self.referenced, cross_check) or "")
 
     def _step_drives(self, target_of: Callable[[DriveCtl], str]) -> None:
         for c in self._ctl:
@@ -537,6 +572,8 @@ class DriverCycle:
             if all(c.state == cia402.OPERATION_ENABLED for c in self._ctl):
                 self.holding = True
                 self._apply(Event.DRIVES_ENABLED)
+        elif state == S.HOMING:
+            self._step_homing(now)
         elif state in (S.FAULT, S.DISABLING):
             since = self._fault_time if state == S.FAULT else self._phase_start
             stopped_long_enough = now - since >= self.cfg.quick_stop_hold

@@ -1,6 +1,7 @@
 """ROS messages of a cycle snapshot: RigState and sensor_msgs/JointState (also used by bench/bench_driver.py).
 
-RigState.bus_state: BUS_FAULT in FAULT, BUS_WARNING while `bus_warnings` has a reason (the
+RigState carries the calibrated measurement (driver.corrections: forces and pose corrected by the rig
+file's calibration section) and `homed` per drive. RigState.bus_state: BUS_FAULT in FAULT, BUS_WARNING while `bus_warnings` has a reason (the
 cycle's own warnings, or fewer than WARN_COMPLETE_FRACTION of the recent cycles complete), else BUS_OK.
 Units SI; joint names of urdf/vsm_rig.urdf.
 """
@@ -86,4 +87,5 @@ def build_rig_state(snap: CycleSnapshot, stamp, msg: RigState | None = None) -> 
     msg.holding = snap.holding
     msg.cycle_counter = snap.cycle_counter
     msg.cycle_complete_fraction = float(snap.complete_fraction)
+    msg.homed = list(snap.homed) if len(snap.homed) == len(msg.homed) else [False] * len(msg.homed)
     return msg

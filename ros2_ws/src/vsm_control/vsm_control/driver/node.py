@@ -4,8 +4,9 @@ Lifecycle (ros2 lifecycle set /vsm_driver <transition>), each stage of vsm_contr
   configure   open the CAN bus (interface/channel/bitrate parameters), refuse an overloaded bus
               configuration, check every device (heartbeat, identity over SDO), write heartbeat
               times, PDO mappings, modes of operation and software position limits. Nothing enabled.
-  activate    NMT operational, SYNC cycle thread started, every CiA 402 drive to OPERATION ENABLED
-              with its target at its measured position.
+  activate    NMT operational, SYNC cycle thread started, the incremental drives not yet homed
+              homed (driver.homing), every CiA 402 drive to OPERATION ENABLED with its target at its
+              measured position.
   deactivate  quick stop, then disable voltage; cycle stopped; NMT pre-operational.
   cleanup     close the bus.    shutdown: from any state, the same in order.
 A transition not available in the current state is answered success=False (driver.lifecycle_guard).
@@ -17,6 +18,8 @@ Topics (relative names: a namespace moves them, /diagnostics stays absolute; vsm
   pub  joint_states          sensor_msgs/JointState           ankle_pitch, ankle_roll [rad], leg_1..3 = q_a [m]
   pub  /diagnostics          diagnostic_msgs/DiagnosticArray  per device and the bus, at diagnostics_rate
   srv  vsm/recover           std_srvs/Trigger                 clear a fault, re-enable at the measured positions
+  srv  vsm/home, vsm/tare_state, vsm/tare                     commissioning (driver.commissioning_ros)
+RigState carries the measurement corrected by the rig file's calibration (driver.corrections).
 Commands need a header stamp (a zero stamp is rejected; `ros2 topic pub`: `header: auto`).
 The cycle (vsm_control.driver.cycle) runs in its own thread; this node only moves data between
 ROS and it. The state topics are published from a thread the cycle wakes (every n-th cycle, right
@@ -48,6 +51,7 @@ from vsm_control.canbus.errors import CanBusError
 from vsm_control.canbus.network import RigBus
 from vsm_control.driver import lifecycle_guard
 from vsm_control.driver.bringup import DriverSession
+from vsm_control.driver.commissioning_ros import CommissioningServices
 from vsm_control.driver.cycle import DriverCycle
 from vsm_control.driver.diagnostics import build_diagnostics
 from vsm_control.driver.messages import build_joint_state, build_rig_state
@@ -235,6 +239,7 @@ class DriverNode(LifecycleNode):
             ("sub", self.create_subscription(LoadCommand, topics.LOAD_COMMAND, self._on_load_command,
                                              topics.COMMAND_QOS)),
             ("srv", self.create_service(Trigger, topics.RECOVER, self._on_recover)),
+            *CommissioningServices(self).entities(),
         ]
         # Published from a thread woken by the cycle (vsm_control.driver.publishing), not by timers.
         period = self.cycle.period

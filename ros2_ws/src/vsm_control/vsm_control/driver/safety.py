@@ -9,10 +9,14 @@ Two kinds of checks:
   * commands (`validate_actuator_command`, `validate_load_command`): NaN, wrong length, beyond a
     limit -> `CommandRejected` with the reason; nothing is clipped and the previous target stays;
   * feedback (`FeedbackMonitor.check`): measured force > 500 N, chamber pressure > 10 bar (from
-    the measured force through the spring model, thesis eq. 3.15-3.17), spring beyond its stroke,
-    positions / pose outside their ranges, and the plausibility cross-check of the sensors
-    F_model = F(|d_i(x)| - q_a,i) (eq. 3.3, 3.4, 3.17) against the measured leg force. Any of them
-    returns a fault reason; the cycle then quick-stops every drive.
+    the measured force through each leg's own spring model, thesis eq. 3.15-3.17, VSMParams.laws[i]),
+    spring beyond its stroke (limits.spring_strokes[i]), positions / pose outside their ranges, and
+    the plausibility cross-check of the sensors F_model = F_i(|d_i(x)| - q_a,i) (eq. 3.3, 3.4, 3.16)
+    against the measured leg force (driver.plausibility: a band of floor + relative force + seal
+    friction). Any of them returns a fault reason; the cycle then quick-stops every drive. The
+    measurement is the calibrated one (driver.corrections). A drive not referenced yet (incremental,
+    not homed) has no known position: its position checks and its leg's cross-check are skipped
+    (the driver never enables such a drive; homing bounds its travel instead, driver.homing).
 
 Units SI (m, m/s, N, Pa, rad); leg indices 0..2 = thesis legs 1..3.
 """
@@ -27,6 +31,8 @@ import numpy as np
 from vsm_control.config import config_path, load_yaml, require, section_integer, section_number
 from vsm_control.model import kinematics
 from vsm_control.model.params import VSMParams, load_params
+
+from .plausibility import SpringCrossCheck
 
 DRIVER_CONFIG_FILE = "driver.yaml"
 PA_PER_BAR = 1e5
@@ -67,8 +73,9 @@ class SafetyLimits:
     pitch_range: tuple[float, float]    # [rad]
     roll_range: tuple[float, float]     # [rad]
     pose_margin: float                  # [rad]
-    plausibility_tolerance: float       # [N]
+    plausibility_tolerance: float       # [N] floor of the cross-check band (driver.plausibility)
     plausibility_cycles: int
+    plausibility_relative_tolerance: float   # [-] of the model force
     # commands and timing
     watchdog_timeout: float             # [s]
     max_command_age: float              # [s]
@@ -78,6 +85,12 @@ class SafetyLimits:
     rig_state_rate: float               # [Hz]
     diagnostics_rate: float             # [Hz]
     stale_sensor_age: float             # [s]
+    # commissioning (driver.homing, driver.tare)
+    homing_max_force: float = 250.0     # [N] any measured leg force beyond this aborts homing
+    tare_samples: int = 200             # readings a Tare request averages by default
+    tare_max_samples: int = 20000       # largest Tare request
+    tare_max_force_std: float = 5.0     # [N] a noisier force channel: the rig is not at rest, tare refused
+    tare_max_angle_std: float = 0.002   # [rad]
 
     @property
     def vsm_position_limits(self) -> list[tuple[float, float]]:
@@ -96,8 +109,9 @@ def load_safety_limits(driver_config: str | Path | None = None,
     params = load_params() if params is None else params
     if params.load_unit is None:
         raise ValueError("rig parameters have no load_unit section (needed for the load drives)")
-    vsm, load, cmd, fb, en, ros = (require(raw, k, str(path)) for k in ("vsm_drives", "load_drives", "command",
-                                                                        "feedback", "enable", "ros"))
+    vsm, load, cmd, fb, en, ros, hm, tare = (
+        require(raw, k, str(path)) for k in ("vsm_drives", "load_drives", "command", "feedback", "enable", "ros",
+                                             "homing", "tare"))
     lim, lu = params.limits, params.load_unit.limits
     return SafetyLimits(
         params=params,
@@ -116,6 +130,8 @@ def load_safety_limits(driver_config: str | Path | None = None,
         pose_margin=section_number(fb, "pose_margin", "feedback", nonneg=True),
         plausibility_tolerance=section_number(fb, "plausibility_force_tolerance", "feedback", positive=True),
         plausibility_cycles=section_integer(fb, "plausibility_cycles", "feedback", lo=1),
+        plausibility_relative_tolerance=section_number(fb, "plausibility_relative_tolerance", "feedback",
+                                                       nonneg=True),
         watchdog_timeout=section_number(cmd, "watchdog_timeout", "command", positive=True),
         max_command_age=section_number(cmd, "max_age", "command", positive=True),
         enable_timeout=section_number(en, "timeout", "enable", positive=True),
@@ -123,6 +139,11 @@ def load_safety_limits(driver_config: str | Path | None = None,
         rig_state_rate=section_number(ros, "rig_state_rate", "ros", positive=True),
         diagnostics_rate=section_number(ros, "diagnostics_rate", "ros", positive=True),
         stale_sensor_age=section_number(ros, "stale_sensor_age", "ros", positive=True),
+        homing_max_force=section_number(hm, "max_force", "homing", positive=True),
+        tare_samples=section_integer(tare, "samples", "tare", lo=2),
+        tare_max_samples=section_integer(tare, "max_samples", "tare", lo=2),
+        tare_max_force_std=section_number(tare, "max_force_std", "tare", positive=True),
+        tare_max_angle_std=section_number(tare, "max_angle_std", "tare", positive=True),
     )
 
 
@@ -227,29 +248,31 @@ class FeedbackMonitor:
 
     def __init__(self, limits: SafetyLimits):
         self.limits = limits
-        law = self._law = limits.params.spring.law
-        self._implausible = [0, 0, 0]
+        self._laws = limits.params.laws
+        self._strokes = tuple(float(s) for s in limits.params.limits.spring_strokes)
+        self._cross = SpringCrossCheck(limits.params, limits.plausibility_tolerance,
+                                       limits.plausibility_relative_tolerance, limits.plausibility_cycles)
         self._vsm_range = limits.vsm_position_limits
         self._load_range = limits.load_position_limits
         self.last_estimate: SpringEstimate | None = None
-        # The spring law is a decreasing bijection F(q_f) and each chamber pressure is monotonic in
-        # q_f, so "both pressures <= p_max" and "|q_f| <= stroke" are exactly force intervals:
-        # computed once here, compared every cycle (no inversion of eq. 3.16 in the cycle).
-        q_lo, q_hi = law.deflection_for_pressure(limits.max_chamber_pressure)
-        self._pressure_force_range = (law.force(q_hi), law.force(q_lo))
-        stroke = limits.max_spring_stroke
-        self._stroke_force_range = (law.force(stroke), law.force(-stroke))
+        # Each leg's spring law is a decreasing bijection F(q_f) and each chamber pressure is monotonic
+        # in q_f, so "both pressures <= p_max" and "|q_f| <= stroke" are exactly force intervals per
+        # leg: computed once here, compared every cycle (no inversion of eq. 3.16 in the cycle).
+        self._pressure_force_range, self._stroke_force_range = [], []
+        for law, stroke in zip(self._laws, self._strokes):
+            q_lo, q_hi = law.deflection_for_pressure(limits.max_chamber_pressure)
+            self._pressure_force_range.append((law.force(q_hi), law.force(q_lo)))
+            self._stroke_force_range.append((law.force(stroke), law.force(-stroke)))
 
     def reset(self) -> None:
-        self._implausible = [0, 0, 0]
+        self._cross.reset()
 
     def estimate(self, m: Measurement) -> SpringEstimate:
         """Spring deflection and chamber pressures from the measured forces (eq. 3.15-3.17 inverted)
         and the model force from the measured pose and actuator positions (eq. 3.3, 3.4)."""
-        law = self._law
         defl, pmax = [0.0] * 3, [0.0] * 3
         previous = self.last_estimate
-        for i in range(3):
+        for i, law in enumerate(self._laws):
             guess = None if previous is None else float(previous.deflections[i])
             q = law.deflection(float(m.leg_forces[i]), guess)
             defl[i] = q
@@ -258,8 +281,11 @@ class FeedbackMonitor:
         self.last_estimate = est
         return est
 
-    def check(self, m: Measurement) -> str | None:
-        """First violated limit of this measurement, or None. Scalar code: runs every cycle."""
+    def check(self, m: Measurement, referenced=None, cross_check: bool = True) -> str | None:
+        """First violated limit of this measurement, or None. Scalar code: runs every cycle.
+        `referenced` (5 flags: 3 VSM drives, then the load-unit drives; None = all): drives whose
+        position is known (module docstring). `cross_check` False: the spring-model cross-check is
+        not evaluated (the driver's TARE state only: the rig's fixtures make the model wrong)."""
         lim = self.limits
         isfinite = math.isfinite
         for name, arr in (("actuator position", m.actuator_positions), ("leg force", m.leg_forces),
@@ -277,9 +303,9 @@ class FeedbackMonitor:
         for i, f in enumerate(m.load_forces):
             if abs(f) > load_force_limit:
                 return f"load leg {i + 1} force {f:.1f} N exceeds the {lim.load_max_force:.0f} N limit"
-        law = self._law
-        (fp_lo, fp_hi), (fs_lo, fs_hi) = self._pressure_force_range, self._stroke_force_range
         for i, f in enumerate(forces):
+            law = self._laws[i]
+            (fp_lo, fp_hi), (fs_lo, fs_hi) = self._pressure_force_range[i], self._stroke_force_range[i]
             if not fp_lo <= f <= fp_hi:
                 p = max(law.pressures(law.deflection(f)))
                 return (f"leg {i + 1} chamber pressure {p / PA_PER_BAR:.2f} bar exceeds "
@@ -287,41 +313,28 @@ class FeedbackMonitor:
                         f"force {f:.1f} N)")
             if not fs_lo <= f <= fs_hi:
                 return (f"leg {i + 1} spring deflection {law.deflection(f) * 1e3:.2f} mm beyond the "
-                        f"{lim.max_spring_stroke * 1e3:.2f} mm stroke")
+                        f"{self._strokes[i] * 1e3:.2f} mm stroke")
+        known = (True,) * 5 if referenced is None else referenced
         margin = lim.vsm_position_margin
         for i, q in enumerate(m.actuator_positions):
             lo, hi = self._vsm_range[i]
-            if not lo - margin <= q <= hi + margin:
+            if known[i] and not lo - margin <= q <= hi + margin:
                 return f"leg {i + 1} actuator position {q:.6f} m outside [{lo:.6f}, {hi:.6f}] m"
         margin = lim.load_position_margin
         for i, q in enumerate(m.load_positions):
             lo, hi = self._load_range[i]
-            if not lo - margin <= q <= hi + margin:
+            if known[3 + i] and not lo - margin <= q <= hi + margin:
                 return f"load leg {i + 1} position {q:.6f} m outside [{lo:.6f}, {hi:.6f}] m"
         margin = lim.pose_margin
         for k, (name, (lo, hi)) in enumerate((("pitch", lim.pitch_range), ("roll", lim.roll_range))):
             if not lo - margin <= m.pose[k] <= hi + margin:
                 return f"measured {name} {m.pose[k]:.4f} rad outside the work range [{lo:.4f}, {hi:.4f}] rad"
-        model = self.model_forces(m)
-        tol = lim.plausibility_tolerance
-        counts = self._implausible
-        for i in range(3):
-            counts[i] = counts[i] + 1 if abs(model[i] - forces[i]) > tol else 0
-        for i in range(3):
-            if counts[i] >= lim.plausibility_cycles:
-                return (f"leg {i + 1} sensors implausible: measured force {forces[i]:.1f} N, spring model "
-                        f"{model[i]:.1f} N at the measured pose and actuator position for "
-                        f"{counts[i]} cycles (stuck or faulty force/angle sensor?)")
-        return None
+        if not cross_check:
+            self._cross.reset()
+            return None
+        return self._cross.check(forces, m.pose, m.actuator_positions, known[:3])
 
     def model_forces(self, m: Measurement) -> list[float]:
-        """F(|d_i(x)| - q_a,i) [N] for the measured pose and actuator positions (eq. 3.3, 3.4, 3.16);
-        outside the chamber range the piston is on its end stop: +-inf."""
-        law = self._law
-        lengths, _, _ = kinematics.leg_geometry_scalar(self.limits.params, float(m.pose[0]), float(m.pose[1]),
-                                                       second_order=False)
-        out = []
-        for length, q_a in zip(lengths, m.actuator_positions):
-            q = length - float(q_a)
-            out.append(law.force(q) if -law.d_a < q < law.d_b else math.copysign(math.inf, -q))
-        return out
+        """F_i(|d_i(x)| - q_a,i) [N] for the measured pose and actuator positions (eq. 3.3, 3.4, 3.16),
+        each leg's own law; outside the chamber range the piston is on its end stop: +-inf."""
+        return self._cross.model_forces(m.pose, m.actuator_positions)

@@ -1,5 +1,6 @@
 """What the cycle reports to the ROS side: a snapshot of its latest values (DriverCycle.snapshot()),
-built on request under the cycle's lock. Units SI; drive order: 3 VSM drives, then the 2 load-unit drives."""
+built on request under the cycle's lock. Units SI; drive order: 3 VSM drives, then the 2 load-unit drives.
+The measurement is the calibrated one (driver.corrections); raw readings only reach the Tare service."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,3 +52,4 @@ class CycleSnapshot:
     send_errors: int
     bus_load: float
     warnings: tuple[str, ...] = ()
+    homed: tuple[bool, ...] = ()          # per drive: its position is referenced (absolute, or homed)

@@ -15,18 +15,24 @@ with q the true actuator coordinate [m] (the rig model's), and
   * encoder_offset [m]: fault injection (vsm_sim.faults.encoder_offset), the reported value alone
     is off (today's fault semantics); cleared by an application reset.
 
-Homing (to come with the commissioning work: CiA 402-2 homing mode 6 in 0x6060, the method in
-0x6098, the home offset 0x607C, one home switch per spindle). The drive runs its method until the
-spindle's home switch triggers at the true coordinate q_switch, then references the counter so that
-the position actual value reads the home offset there (CiA 402-2: after homing, home position =
-home offset):
-    set_homed(q_switch)  ->  position_offset = home_offset_counts * position_scale - q_switch
-home_offset_counts caches 0x607C (0 until the driver writes it; 0x607C and 0x6098 are not yet in
-config/eds/vsm_cia402_drive.eds, so the SDO write handling comes with them: _on_sdo_write sets
-home_offset_counts like the software limits). With 0x607C = round(q_switch / position_scale) the
-counter equals the true coordinate to the count quantum, and `homed` becomes True.
+Homing (CiA 402-2 homing mode 6 in 0x6060, methods 19/21 of 0x6098: a home switch without index
+pulse, active on the positive (19) or negative (21) side of its edge at the true coordinate q_switch,
+config/can_bus.yaml devices[].homing.switch_position). In OPERATION ENABLED in mode 6 a rising edge of
+controlword bit 4 starts the search: away from the switch when it is active at the start, toward it
+when not, at 0x6099:1 (ramped at 0x609A), the spindle following the moving target through the rig
+model like a CSP target. When the switch changes state the drive references its counter so that the
+position actual value reads the home offset 0x607C there (after homing, home position = home offset):
+    set_homed(q_switch)  ->  position_offset = home_offset_counts * position_scale - q_switch,
+then returns to the edge at 0x6099:2 and stops. With 0x607C = round(q_switch / position_scale) the
+counter equals the true coordinate to the count quantum. Statusword in mode 6: bit 10 target reached
+(not searching), bit 12 homing attained (referenced: from the switch edge on, while the drive still
+returns to it with bit 10 = 0), bit 13 homing error (the search ran into the drive's software
+position limits, or no switch is configured); bit 4 = 0 halts a search (the reference is then lost).
+`homed` survives NMT resets and a new master, not a power cycle (a new SimDrive).
 """
 from __future__ import annotations
+
+import math
 
 from vsm_control.canbus import cia402
 from vsm_control.canbus.config import DeviceConfig
@@ -37,7 +43,9 @@ from .device import SimDevice
 from .network import SimNetwork
 
 EMCY_GENERIC_ERROR_BIT = 0x01
-MODES_WITH_FOLLOWING = (cia402.MODE_CSP, cia402.MODE_CST)
+MODES_WITH_FOLLOWING = (cia402.MODE_CSP, cia402.MODE_CST, cia402.MODE_HOMING)
+MODES = MODES_WITH_FOLLOWING
+HOMING_WINDOW_COUNTS = 10          # |position - home offset| for "target reached" after the return to the edge
 
 
 def _cw_command(cw: int) -> str:
@@ -95,7 +103,7 @@ class SimDrive(SimDevice):
         #: True when the counter is referenced to the true frame: ideal drives from power-up, drives
         #: with a power-up offset once homed (set_homed)
         self.homed = self.position_offset == 0.0
-        self.home_offset_counts = 0    # 0x607C home offset [counts], applied by set_homed
+        self.home_offset_counts = self.od_raw(cia402.HOME_OFFSET)   # 0x607C [counts], applied by set_homed
         self.reset_application()
 
     def reset_application(self) -> None:
@@ -121,6 +129,16 @@ class SimDrive(SimDevice):
         self.rated_force_mn = self.od_raw(cia402.MOTOR_RATED_TORQUE)
         self.position_limit_counts = [self.od_raw(cia402.SOFTWARE_POSITION_LIMIT, 1),
                                       self.od_raw(cia402.SOFTWARE_POSITION_LIMIT, 2)]
+        self.homing_method = self.od_raw(cia402.HOMING_METHOD)
+        self.homing_speeds = [self.od_raw(cia402.HOMING_SPEEDS, 1), self.od_raw(cia402.HOMING_SPEEDS, 2)]
+        self.homing_acceleration = self.od_raw(cia402.HOMING_ACCELERATION)      # [counts/s^2]
+        self.homing_active = False
+        self.homing_error = False
+        self._homing_phase = ""           # "search" | "return" | "settle" while homing_active
+        self._homing_target: float | None = None     # [m] true coordinate followed in mode 6
+        self._homing_velocity = 0.0       # [m/s] signed, ramped
+        self._homing_start_active = False
+        self._true_position = math.nan    # [m] the rig model's coordinate at the last sample
 
     # -- the rig side --
     @property
@@ -129,6 +147,7 @@ class SimDrive(SimDevice):
         return self.state == cia402.OPERATION_ENABLED and self.mode in MODES_WITH_FOLLOWING
 
     def update_actual(self, position_m: float, force_n: float | None, velocity_m_s: float) -> None:
+        self._true_position = float(position_m)
         self.position_counts = int(round((position_m + self.position_offset + self.encoder_offset)
                                          / self.position_scale))
         self.velocity_counts = int(round(velocity_m_s / self.position_scale))
@@ -144,6 +163,10 @@ class SimDrive(SimDevice):
 
     def position_target_m(self) -> float:
         """True coordinate [m] the drive holds or follows (software limits applied in counts)."""
+        if self.power_stage_following and self.mode == cia402.MODE_HOMING:
+            if self._homing_target is None:
+                self._homing_target = self._hold_position_m()
+            return self._homing_target
         if self.power_stage_following and self.mode == cia402.MODE_CSP:
             lo, hi = self.position_limit_counts
             target = min(max(self.target_counts, lo), hi)
@@ -152,6 +175,72 @@ class SimDrive(SimDevice):
         if self.hold_counts is None:
             self.hold_counts = self.position_counts
         return self.hold_counts * self.position_scale - self.position_offset
+
+    def _hold_position_m(self) -> float:
+        q = self._true_position
+        return q if math.isfinite(q) else self.position_counts * self.position_scale - self.position_offset
+
+    # -- homing (mode 6, see the module docstring) --
+    def switch_active(self, q: float) -> bool:
+        """The home switch's state at true coordinate q [m] (method 19: active for q >= q_switch)."""
+        q_switch = self.cfg.switch_position
+        return q >= q_switch if self.homing_method == cia402.HOMING_POSITIVE_SWITCH else q <= q_switch
+
+    def _start_homing(self) -> None:
+        self.homing_error = False
+        self.homed = False                    # the reference is re-established at the switch edge
+        if self.cfg.switch_position is None or self.homing_method not in cia402.HOMING_METHODS:
+            self.homing_error = True           # nothing to search for
+            return
+        q = self._hold_position_m()
+        self._homing_target = q
+        self._homing_start_active = self.switch_active(q)
+        self._homing_velocity = 0.0
+        self.homing_active = True
+        self._homing_phase = "search"
+
+    def _halt_homing(self) -> None:
+        self.homing_active = False
+        self._homing_phase = ""
+        self._homing_target = self._hold_position_m()
+
+    def _ramp(self, toward: float, dt: float) -> float:
+        a = self.homing_acceleration * self.position_scale
+        v = self._homing_velocity
+        v = min(v + a * dt, toward) if toward > v else max(v - a * dt, toward)
+        self._homing_velocity = v
+        return v
+
+    def _homing_step(self, dt: float) -> None:
+        """One SYNC of the search: the target moves, the switch is watched (true coordinates)."""
+        scale = self.position_scale
+        if self._homing_phase == "search":
+            forward = self._homing_start_active != (self.homing_method == cia402.HOMING_POSITIVE_SWITCH)
+            speed = self.homing_speeds[0] * scale
+            target = self._homing_target + self._ramp(speed if forward else -speed, dt) * dt
+            lo, hi = (c * scale - self.position_offset for c in self.position_limit_counts)
+            if not lo <= target <= hi:
+                self.homing_error = True      # ran into the end of travel without finding the switch
+                self._halt_homing()
+                return
+            self._homing_target = target
+            if self.switch_active(self._true_position) != self._homing_start_active:
+                self.set_homed(self.cfg.switch_position)
+                self._homing_velocity = 0.0
+                self._homing_phase = "return"
+        elif self._homing_phase == "return":
+            q_switch = self.cfg.switch_position
+            gap = q_switch - self._homing_target
+            speed = self.homing_speeds[1] * scale
+            step = abs(self._ramp(speed, dt)) * dt
+            if abs(gap) <= step:
+                self._homing_target = q_switch
+                self._homing_phase = "settle"
+            else:
+                self._homing_target += math.copysign(step, gap)
+        elif abs(self.position_counts - self.home_offset_counts) <= HOMING_WINDOW_COUNTS:
+            self.homing_active = False
+            self._homing_phase = ""
 
     def set_homed(self, switch_position_m: float) -> None:
         """Homing done with the home switch at true coordinate `switch_position_m` [m]: the counter
@@ -201,9 +290,12 @@ class SimDrive(SimDevice):
             self.apply_controlword(values[(cia402.CONTROLWORD, 0)])
 
     def _set_mode(self, mode: int) -> None:
-        if mode in (cia402.MODE_CSP, cia402.MODE_CST) and mode != self.mode:
+        if mode in MODES and mode != self.mode:
             self.mode = mode
             self.hold_counts = None
+            self._homing_target = None
+            self.homing_active = False
+            self._homing_phase = ""
         self.mode_display = self.mode
 
     def apply_sync(self) -> None:
@@ -215,6 +307,11 @@ class SimDrive(SimDevice):
             self._apply(pending)
         elif self.state != cia402.FAULT:
             self.apply_controlword(self.controlword)   # a held controlword keeps acting (3+4)
+        if self.homing_active:
+            if self.state != cia402.OPERATION_ENABLED or self.mode != cia402.MODE_HOMING:
+                self._halt_homing()                   # quick stop, disable, mode change: the search stops
+            else:
+                self._homing_step(self.od_raw(cia402.COMMUNICATION_CYCLE_PERIOD) * 1e-6)
 
     def apply_controlword(self, cw: int) -> None:
         previous = self._applied_controlword
@@ -231,10 +328,18 @@ class SimDrive(SimDevice):
         if self.state in (cia402.FAULT_REACTION_ACTIVE, cia402.NOT_READY_TO_SWITCH_ON):
             return
         new = _TRANSITIONS.get((self.state, _cw_command(cw)))
+        was_enabled = self.state == cia402.OPERATION_ENABLED
         if new is not None:
-            if new == cia402.OPERATION_ENABLED:
+            if new == cia402.OPERATION_ENABLED and not was_enabled:
                 self.hold_counts = None
+                self._homing_target = None
             self.state = new
+        if self.mode == cia402.MODE_HOMING and was_enabled and self.state == cia402.OPERATION_ENABLED:
+            start = cw & cia402.CW_HOMING_START_BIT
+            if start and not previous & cia402.CW_HOMING_START_BIT:
+                self._start_homing()
+            elif not start and self.homing_active:
+                self._halt_homing()
 
     def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
         value = od.decode_raw(data)
@@ -250,13 +355,29 @@ class SimDrive(SimDevice):
             self.rated_force_mn = value
         elif index == cia402.SOFTWARE_POSITION_LIMIT and subindex in (1, 2):
             self.position_limit_counts[subindex - 1] = value
+        elif index == cia402.HOMING_METHOD:
+            self.homing_method = value
+        elif index == cia402.HOME_OFFSET:
+            self.home_offset_counts = value
+        elif index == cia402.HOMING_SPEEDS and subindex in (1, 2):
+            self.homing_speeds[subindex - 1] = value
+        elif index == cia402.HOMING_ACCELERATION:
+            self.homing_acceleration = value
 
     @property
     def statusword(self) -> int:
         sw = cia402.STATE_STATUSWORD[self.state] | cia402.SW_REMOTE
         if self.state in _VOLTAGE_STATES:
             sw |= cia402.SW_VOLTAGE_ENABLED
-        if self.power_stage_following:
+        if self.mode == cia402.MODE_HOMING:
+            # CiA 402-2 homing bits (reported in every power state, so a master can read them by SDO)
+            if not self.homing_active:
+                sw |= cia402.SW_TARGET_REACHED
+            if self.homed:
+                sw |= cia402.SW_HOMING_ATTAINED
+            if self.homing_error:
+                sw |= cia402.SW_HOMING_ERROR
+        elif self.power_stage_following:
             sw |= cia402.SW_FOLLOWS_COMMAND
         if self.internal_limit:
             sw |= cia402.SW_INTERNAL_LIMIT

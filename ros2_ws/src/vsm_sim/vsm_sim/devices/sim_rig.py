@@ -231,5 +231,16 @@ class SimRig:
                 m.set_load_unit_targets(np.array(load[1]), load[0])
                 self._sent["load"] = load
 
+    def set_fixture(self, vent_springs: bool, detach_load_unit: bool, pin_ankle: bool) -> dict[str, bool]:
+        """The workshop fixtures of commissioning on the rig model (vsm_sim.physics.DynamicRig.set_fixtures:
+        vented springs, detached control unit, pinned ankle). ValueError for a model without them."""
+        setter = getattr(self.model, "set_fixtures", None)
+        if setter is None:
+            raise ValueError(f"the {type(self.model).__name__} rig model has no workshop fixtures "
+                             "(use the dynamic model: --model dynamic)")
+        with self._lock:
+            setter(bool(vent_springs), bool(detach_load_unit), bool(pin_ankle))
+            return dict(self.model.fixtures)
+
     def nmt_states(self) -> dict[str, str]:
         return {d.name: NMT_STATES.get(d.node.nmt._state, "?") for d in self.devices}
