@@ -2,7 +2,8 @@
 
   frames   drop_frames / delay_frames (what the devices send), drop_received (what they receive),
            by COB-ID or by node, with a probability (seeded RNG: reproducible);
-  sensors  stick_sensor (the reading freezes), noisy_sensor (Gaussian noise of a given std);
+  sensors  stick_sensor (the reading freezes), disconnect_sensor (it reads 0), noisy_sensor (Gaussian
+           noise of a given std);
   drives   drive_fault (FAULT with EMCY, optionally persistent until cleared), encoder_offset;
   nodes    heartbeat_loss (a node's heartbeat stops), silence_node (a node stops sending anything);
   bus      error_frames (SocketCAN-style error frames), bus_off (bus-off error frame, then nothing
@@ -187,6 +188,15 @@ class FaultInjector:
 
         module.modifiers[channel] = stuck
         return self._add_undo(f"stuck {channel}", lambda: module.modifiers.pop(channel, None))
+
+    def disconnect_sensor(self, channel: str, reading: float = 0.0) -> _Handle:
+        """The channel's sensor is cut off its amplifier: the reading stays at `reading` (0: a bridge
+        amplifier's output with the bridge open), whatever the rig does."""
+        self._channel(channel)
+        reading = float(reading)
+        module = self.rig.module
+        module.modifiers[channel] = lambda value: reading
+        return self._add_undo(f"disconnected {channel}", lambda: module.modifiers.pop(channel, None))
 
     def noisy_sensor(self, channel: str, std: float) -> _Handle:
         """White Gaussian noise of `std` (SI units of the channel, finite and >= 0) on top of the reading."""

@@ -51,6 +51,10 @@ logger = logging.getLogger(__name__)
 
 CW_HOMING = cia402.CW_ENABLE_OPERATION | cia402.CW_HOMING_START_BIT
 FAULT_RESET_WAIT = 1.0          # [s] a drive still in FAULT (reset by the DISABLED cycle) before homing refuses
+#: Statuswords of the first cycles after the start request predate it (the drive applies the
+#: controlword at the next SYNC and samples its TPDO before that): a search counts as started once
+#: bit 10 (target reached) has dropped; a homing error without a start shows after this many cycles.
+START_CYCLES = 5
 
 
 def check_search_distance(homing: HomingConfig, limits: SafetyLimits) -> None:
@@ -80,11 +84,13 @@ class HomingRun:
     search_distance: float          # [m]
     max_force: float                # [N]
     deadline: float                 # monotonic [s]
-    started: float                  # monotonic [s]
+    begun: float                    # monotonic [s]
     phase: str = "enable"           # enable -> search -> off -> done
     start_position: float = math.nan   # [m] in the drive's frame before referencing
     referenced: bool = False
     travel: float = 0.0             # [m] largest distance from the start (before referencing)
+    started: bool = False           # the drive has shown the search in progress (bit 10 dropped)
+    search_cycles: int = 0
     peak_force: float = 0.0         # [N] largest |measured force| of any leg during the run
     finished: float = math.nan      # monotonic [s]
 
@@ -106,7 +112,7 @@ class HomingRun:
                 return (f"homing {self.name}: measured leg force {peak:.1f} N beyond the homing bound "
                         f"{self.max_force:.0f} N (driver.yaml homing.max_force)")
         if now > self.deadline:
-            return f"homing {self.name}: not finished within {self.deadline - self.started:g} s (phase {self.phase})"
+            return f"homing {self.name}: not finished within {self.deadline - self.begun:g} s (phase {self.phase})"
         if self.phase == "enable":
             if c.state == cia402.OPERATION_ENABLED:
                 self.phase = "search"
@@ -126,11 +132,18 @@ class HomingRun:
     def _search(self, c: DriveCtl) -> str:
         sw = c.statusword
         c.controlword = CW_HOMING
+        self.search_cycles += 1
         if c.state != cia402.OPERATION_ENABLED:
             return f"homing {self.name}: the drive left OPERATION ENABLED (now {c.state})"
-        if sw & cia402.SW_HOMING_ERROR:
+        if not sw & cia402.SW_TARGET_REACHED:
+            self.started = True
+        if sw & cia402.SW_HOMING_ERROR and (self.started or self.search_cycles > START_CYCLES):
             return f"homing {self.name}: the drive reports a homing error (statusword 0x{sw:04X})"
+        if not self.started:
+            return ""
         if sw & cia402.SW_HOMING_ATTAINED:
+            if not self.referenced:
+                c.velocity = 0.0          # the counter jumped to the reference: not a motion
             self.referenced = True
             distance = abs(c.position - self.switch_position)
             if distance > self.search_distance:
@@ -197,8 +210,8 @@ def _home_one(hm: HomingConfig, cycle, drive, index: int, force: bool, clock) ->
     run = cycle.home_drive(HomingRun(
         index=index, name=drive.name, switch_position=float(drive.cfg.switch_position),
         search_distance=hm.search_distance, max_force=cycle.limits.homing_max_force,
-        deadline=now + hm.timeout, started=now), hm.timeout)
-    return HomingResult(drive.name, True, run.finished - run.started, run.travel, run.peak_force)
+        deadline=now + hm.timeout, begun=now), hm.timeout)
+    return HomingResult(drive.name, True, run.finished - run.begun, run.travel, run.peak_force)
 
 
 def _restore_mode(cycle, drive, index: int, quiet: bool = False) -> None:
