@@ -29,7 +29,7 @@ def _assert_safe_state(h):
 
 def test_leg_force_limit_500_n():
     with rig_and_driver() as h:
-        law = h.limits.params.spring.law
+        law = h.limits.params.laws[0]
         q0 = h.measured().actuator_positions.copy()
         # Extending actuator 1 against the locked end-effector compresses spring 1 (q_f < 0, F > 0).
         target = q0 + np.array([-law.deflection(550.0), 0.0, 0.0])
@@ -45,7 +45,7 @@ def test_leg_force_limit_500_n():
 def test_chamber_pressure_limit_from_the_spring_model():
     params = load_safety_limits().params.derive({"limits": {"max_chamber_pressure": 4.0e5}})
     limits = load_safety_limits(params=params)
-    law = params.spring.law
+    law = params.laws[1]
     q_lo, _ = law.deflection_for_pressure(4.0e5)          # chamber a at 4 bar
     with rig_and_driver(limits=limits) as h:
         q0 = h.measured().actuator_positions.copy()

@@ -150,7 +150,7 @@ def test_lifecycle_rig_state_and_commands(ros):
         time.sleep(0.02)
     state = ros.rig_states[-1]
     # RigState carries the spring model's view of the measured forces (eq. 3.15-3.17).
-    law = node.limits.params.spring.law
+    law = node.limits.params.laws[2]
     assert state.leg_forces[2] > 0.0                                   # extended actuator 3 compresses spring 3
     assert state.spring_deflections[2] == pytest.approx(law.deflection(state.leg_forces[2]), abs=1e-12)
     assert state.chamber_pressures_max[2] == pytest.approx(max(law.pressures(state.spring_deflections[2])))

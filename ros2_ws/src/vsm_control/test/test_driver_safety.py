@@ -11,7 +11,7 @@ import pytest
 from vsm_control.driver.safety import (CommandRejected, FeedbackMonitor, Measurement, load_safety_limits,
                                        step_toward, validate_actuator_command, validate_load_command)
 from vsm_control.model import kinematics
-from vsm_control.model.spring import chamber_pressures, spring_deflection, spring_force
+from vsm_control.model.spring import chamber_pressures, spring_deflection
 
 
 @pytest.fixture(scope="module")
@@ -20,9 +20,9 @@ def limits():
 
 
 def _consistent(limits, q_a, pose=(0.0, 0.0)) -> Measurement:
-    """A measurement whose forces agree with the spring model at this pose and q_a (eq. 3.4/3.17)."""
+    """A measurement whose forces agree with each leg's spring model at this pose and q_a (eq. 3.4/3.16)."""
     lengths = kinematics.leg_lengths(limits.params, pose)
-    forces = spring_force(limits.params.spring, lengths - np.asarray(q_a))
+    forces = [law.force(q) for law, q in zip(limits.params.laws, lengths - np.asarray(q_a))]
     lu = kinematics.load_unit_leg_lengths(limits.params.load_unit, pose)
     return Measurement(np.asarray(q_a, float), np.asarray(forces), np.asarray(pose, float), lu, np.zeros(2))
 
@@ -75,8 +75,9 @@ def test_consistent_measurement_passes_and_estimates_match_the_spring_model(limi
     m = _consistent(limits, q_a, pose=(0.0, 0.0))
     assert mon.check(m) is None
     est = mon.estimate(m)
-    assert np.allclose(est.deflections, spring_deflection(limits.params.spring, m.leg_forces), atol=1e-12)
-    p_a, p_b = chamber_pressures(limits.params.spring, est.deflections)
+    springs = limits.params.springs
+    assert np.allclose(est.deflections, [spring_deflection(s, f) for s, f in zip(springs, m.leg_forces)], atol=1e-12)
+    p_a, p_b = np.array([chamber_pressures(s, q) for s, q in zip(springs, est.deflections)]).T
     assert np.allclose(est.pressures_max, np.maximum(p_a, p_b), rtol=1e-12)
     assert np.allclose(est.model_forces, m.leg_forces, atol=1e-6)
 
@@ -86,7 +87,7 @@ def test_force_limit(limits):
     m.leg_forces = np.array([0.0, -500.5, 0.0])
     assert FeedbackMonitor(limits).check(m) == "leg 2 force -500.5 N exceeds the 500 N limit"
     # Just below the limit, with positions consistent with that force: accepted.
-    q_f = spring_deflection(limits.params.spring, 499.9)
+    q_f = spring_deflection(limits.params.springs[1], 499.9)
     below = _consistent(limits, [0.3, 0.3 - q_f, 0.3])
     assert below.leg_forces[1] == pytest.approx(499.9)
     assert FeedbackMonitor(limits).check(below) is None
@@ -94,7 +95,7 @@ def test_force_limit(limits):
 
 def test_pressure_limit_uses_the_spring_model(limits):
     low = load_safety_limits(params=limits.params.derive({"limits": {"max_chamber_pressure": 3.0e5}}))
-    law = low.params.spring.law
+    law = low.params.laws[0]
     q = law.deflection_for_pressure(3.0e5)[1] + 1e-4                 # chamber b just above 3 bar
     m = _consistent(low, [0.3, 0.3, 0.3])
     m.leg_forces = np.array([law.force(q), 0.0, 0.0])
@@ -106,8 +107,8 @@ def test_pressure_check_is_exact_at_the_limit(limits):
     """The cycle compares forces with the precomputed force interval of the pressure limit: the
     verdict must equal the direct one (deflection, then pressures) on both sides of the bound."""
     low = load_safety_limits(params=limits.params.derive({"limits": {"max_chamber_pressure": 5.0e5}}))
-    law = low.params.spring.law
-    for q_bound in low.params.spring.law.deflection_for_pressure(5.0e5):
+    law = low.params.laws[2]
+    for q_bound in law.deflection_for_pressure(5.0e5):
         for dq in (-1e-7, 1e-7):
             f = law.force(q_bound + dq)
             m = _consistent(low, [0.3, 0.3, 0.3])

@@ -205,7 +205,7 @@ def run(args) -> int:
         if not lifecycle.transition("configure"):
             raise DemoError(f"driver configure failed (see {logs / 'driver.log'})")
         if not lifecycle.transition("activate"):
-            raise DemoError(f"driver activate failed (see {logs / 'driver.log'})")
+            raise DemoError(f"driver {_logged_failure(logs / 'driver.log', 'activate failed')}")
         def enabled() -> bool:
             rs = node.rig_state
             if rs is not None and rs.bus_state == RigState.BUS_FAULT:
@@ -266,6 +266,18 @@ def run(args) -> int:
     print(f"\nwritten: {out / 'gait_demo.mcap'}, {out / 'gait_demo.csv'}, {', '.join(str(p) for p in plots)}, "
           f"{out / 'summary.json'}")
     return 0
+
+
+def _logged_failure(log: Path, marker: str) -> str:
+    """The driver's own line for a failed transition (its reason), else `marker` and where to look."""
+    try:
+        lines = [line for line in log.read_text().splitlines() if marker in line]
+    except OSError:
+        lines = []
+    if not lines:
+        return f"{marker} (see {log})"
+    line = lines[-1]
+    return line[line.index(marker):]
 
 
 def _interrupt(*_):

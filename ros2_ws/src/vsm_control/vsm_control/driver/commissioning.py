@@ -7,7 +7,7 @@ their transitions: vsm_control.driver.states. Units SI.
 """
 from __future__ import annotations
 
-from .homing import HomingRun
+from .homing import HomingFault, HomingRun
 from .states import DRIVE_FAULTED, DriverFault, DriverState, Event
 from .tare import TareSampler
 
@@ -49,7 +49,7 @@ class CommissioningSteps:
     # ---- homing -------------------------------------------------------------------------------------
     def home_drive(self, run: HomingRun, timeout: float) -> HomingRun:
         """Run one drive's homing (driver.homing.HomingRun) in state HOMING and return it done; the
-        drives must be off (DISABLED). DriverFault with the reason when it fails (then in FAULT)."""
+        drives must be off (DISABLED). HomingFault with the reason when it fails (then in FAULT)."""
         with self._lock:
             if self._state != S.DISABLED:
                 raise DriverFault(f"homing needs every drive off (driver {self._state})")
@@ -62,11 +62,11 @@ class CommissioningSteps:
         finished = self.wait_state((S.DISABLED, S.FAULT), timeout + HOMING_OFF_MARGIN)
         with self._lock:
             if self._state == S.FAULT:
-                raise DriverFault(self.fault_reason)
+                raise HomingFault(self.fault_reason)
             if not finished:
                 reason = f"homing {run.name} did not finish (driver {self._state}: {self.drive_states()})"
                 self._fault(reason)
-                raise DriverFault(reason)
+                raise HomingFault(reason)
             return run
 
     def _step_homing(self, now: float) -> None:

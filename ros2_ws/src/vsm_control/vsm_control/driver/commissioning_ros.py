@@ -52,7 +52,11 @@ class CommissioningServices:
         return cycle
 
     def _log(self, ok: bool, message: str) -> None:
-        (self.node.get_logger().info if ok else self.node.get_logger().error)(message)
+        # one call site per severity: rclpy's logger refuses a severity change at one site
+        if ok:
+            self.node.get_logger().info(message)
+        else:
+            self.node.get_logger().error(message)
 
     def _on_home(self, request, response):
         try:

@@ -57,6 +57,11 @@ FAULT_RESET_WAIT = 1.0          # [s] a drive still in FAULT (reset by the DISAB
 START_CYCLES = 5
 
 
+class HomingFault(DriverFault):
+    """Homing failed (the cycle is in FAULT with this reason): not a fault to clear by recover, since
+    the drive it concerns is not referenced."""
+
+
 def check_search_distance(homing: HomingConfig, limits: SafetyLimits) -> None:
     """Refuse a search distance whose spring deflection (the ankle held, from rest) would exceed the
     homing force bound or a spring's stroke (module docstring, step 1). ValueError with the reason."""

@@ -54,6 +54,7 @@ from vsm_control.driver.bringup import DriverSession
 from vsm_control.driver.commissioning_ros import CommissioningServices
 from vsm_control.driver.cycle import DriverCycle
 from vsm_control.driver.diagnostics import build_diagnostics
+from vsm_control.driver.homing import HomingFault
 from vsm_control.driver.messages import build_joint_state, build_rig_state
 from vsm_control.driver.publishing import CyclePublisher, cycles_per_publication
 from vsm_control.driver.safety import CommandRejected, load_safety_limits
@@ -172,8 +173,8 @@ class DriverNode(LifecycleNode):
             try:
                 self.session.activate()
             except DriverFault as exc:
-                if self.cycle.state != DriverState.FAULT:
-                    raise
+                if self.cycle.state != DriverState.FAULT or isinstance(exc, HomingFault):
+                    raise           # (a failed homing is this activation's own fault: nothing to clear)
                 # A fault latched before this session (e.g. the drives tripped when the previous
                 # driver process died and SYNC stopped). Activate is the operator's explicit enable:
                 # clear it the way recover does, only if its cause is gone, re-synchronised.

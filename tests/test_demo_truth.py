@@ -1,0 +1,32 @@
+"""The gait demo on a truth rig it has no calibration for (vsm_sim truth_moderate.yaml with the ideal
+config/rig.yaml): the driver's spring-model cross-check finds the model wrong while it homes the
+drives at activation, and the demo ends with one line giving that reason and exit status 1 (a process
+test: `gait_demo` as `./vsm demo --truth ...` runs it). Its own module: no other driver in the domain."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from vsm_bringup.system import executable
+from vsm_control.config import config_path
+from vsm_sim.sim_config import SIM_PACKAGE
+
+pytestmark = pytest.mark.integration
+
+TRUTH = config_path("truth_moderate.yaml", SIM_PACKAGE)
+DEMO_TIMEOUT = 240.0       # [s] the demo's processes start, configure, home, then fault
+
+
+def test_the_uncalibrated_truth_rigs_demo_ends_with_one_line_and_exit_1(tmp_path):
+    proc = subprocess.run([executable("vsm_bringup", "gait_demo"), "--truth", str(TRUTH), "--out", str(tmp_path),
+                           "--stance-duration", "2", "--settle", "0.5"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=DEMO_TIMEOUT)
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    print("\n".join(lines[-5:]), file=sys.stderr)
+    assert proc.returncode == 1
+    failed = [line for line in lines if line.startswith("[demo] failed:")]
+    assert len(failed) == 1 and failed[0] == lines[-1]
+    assert "sensors implausible: measured force" in failed[0] and "spring model" in failed[0]
+    assert "Traceback" not in proc.stderr + proc.stdout
