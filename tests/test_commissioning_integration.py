@@ -15,10 +15,9 @@ import math
 
 import numpy as np
 import pytest
-import rclpy
 from std_srvs.srv import SetBool, Trigger
 
-from support.rig_system import RigSystem
+from support.rig_system import rig_system
 from support.truth_calibration import write_calibrated_rig_file
 from vsm_control import topics
 from vsm_control.config import config_path
@@ -38,25 +37,15 @@ STATE_TIMEOUT = 20.0                      # [s]
 
 @pytest.fixture(scope="module")
 def commissioning(tmp_path_factory):
-    rclpy.init()
     log_dir = tmp_path_factory.mktemp("commissioning")
     rig_file = write_calibrated_rig_file(load_truth(TRUTH), log_dir / "calibrated_rig.yaml")
-    system = RigSystem(log_dir, truth=TRUTH, rig_params=rig_file)
-    system.tare_state_client = system.create_client(SetBool, topics.TARE_STATE)
-    system.tare_client = system.create_client(Tare, topics.TARE)
-    system.home_client = system.create_client(Trigger, topics.HOME)
-    system.fixture_client = system.create_client(SetFixture, SET_FIXTURE_SERVICE)
-    try:
-        system.start_rig()
-        system.start_driver()
+    with rig_system(log_dir, start=lambda s: (s.start_rig(), s.start_driver()), truth=TRUTH,
+                    rig_params=rig_file) as system:
+        system.tare_state_client = system.create_client(SetBool, topics.TARE_STATE)
+        system.tare_client = system.create_client(Tare, topics.TARE)
+        system.home_client = system.create_client(Trigger, topics.HOME)
+        system.fixture_client = system.create_client(SetFixture, SET_FIXTURE_SERVICE)
         yield system
-    except Exception:
-        print(system.logs())
-        raise
-    finally:
-        system.stop()
-        system.destroy_node()
-        rclpy.shutdown()
 
 
 def _fixtures(system, on: bool):

@@ -18,9 +18,8 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 
-from support.rig_system import RigSystem
+from support.rig_system import rig_system
 from vsm_interfaces.msg import ControllerState, RigState, StiffnessSetpoint
 
 pytestmark = pytest.mark.integration
@@ -34,18 +33,8 @@ FAULT_TIMEOUT = 10.0     # [s]
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
-    rclpy.init()
-    system = RigSystem(tmp_path_factory.mktemp("rig_system"))
-    try:
-        system.start()
+    with rig_system(tmp_path_factory.mktemp("rig_system")) as system:
         yield system
-    except Exception:
-        print(system.logs())
-        raise
-    finally:
-        system.stop()
-        system.destroy_node()
-        rclpy.shutdown()
 
 
 @pytest.fixture

@@ -37,3 +37,24 @@ def sim_rig_process(tmp_path_factory):
         yield rig
     finally:
         rig.stop()
+
+
+@pytest.fixture(scope="module")
+def truth():
+    """vsm_sim's truth_moderate.yaml: a rig with moved attachment points, unequal filling pressures, dead
+    volume, seal friction, load-cell and angle offsets, load-cell gains and power-up encoder offsets."""
+    from vsm_control.config import config_path
+    from vsm_sim.sim_config import SIM_PACKAGE
+    from vsm_sim.truth import load_truth
+
+    return load_truth(config_path("truth_moderate.yaml", SIM_PACKAGE))
+
+
+@pytest.fixture(scope="module")
+def calibrated(truth):
+    """The driver's limits on a rig file that describes the truth (support.truth_calibration)."""
+    from vsm_control.driver.safety import load_safety_limits
+
+    from support.truth_calibration import calibrated_params
+
+    return load_safety_limits(params=calibrated_params(truth))

@@ -10,30 +10,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vsm_control.config import config_path
 from vsm_control.driver.messages import build_rig_state
-from vsm_control.driver.safety import load_safety_limits
 from vsm_control.driver.states import DriverFault
 from vsm_sim.sensors import RigSensors
-from vsm_sim.sim_config import SIM_PACKAGE
-from vsm_sim.truth import load_truth
 
 from support.driver_harness import rig_and_driver
-from support.truth_calibration import calibrated_params
 
 DYNAMIC = {"cycle_period": 0.004}
 FORCE_NOISE, ANGLE_NOISE = 0.5, 2.0e-4          # [N], [rad] sim.yaml sensors noise_std
 FORCE_COUNT, ANGLE_COUNT = 0.1, 1.9175e-4       # [N], [rad] sim.yaml quanta (the module's counts are finer)
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return load_truth(config_path("truth_moderate.yaml", SIM_PACKAGE))
-
-
-@pytest.fixture(scope="module")
-def calibrated(truth):
-    return load_safety_limits(params=calibrated_params(truth))
 
 
 def _move(h, q, what: str) -> None:

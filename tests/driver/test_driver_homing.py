@@ -13,31 +13,16 @@ import pytest
 
 from vsm_control.canbus import cia402
 from vsm_control.canbus.config import default_config_path, parse_bus_config
-from vsm_control.config import config_path, load_yaml
+from vsm_control.config import load_yaml
 from vsm_control.driver.homing import home_drives
 from vsm_control.driver.messages import build_rig_state
-from vsm_control.driver.safety import load_safety_limits
 from vsm_control.driver.states import DriverFault
-from vsm_sim.sim_config import SIM_PACKAGE
-from vsm_sim.truth import load_truth
 
 from support.driver_harness import rig_and_driver
-from support.truth_calibration import calibrated_params
 
 COUNT = 1e-6                 # [m] one position count (config/can_bus.yaml scaling.position)
 DYNAMIC = {"cycle_period": 0.004}    # the dynamic rig model in the driver's process: a 4 ms cycle
 DRIVES = ["vsm_leg_1", "vsm_leg_2", "vsm_leg_3", "load_leg_1", "load_leg_2"]
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return load_truth(config_path("truth_moderate.yaml", SIM_PACKAGE))
-
-
-@pytest.fixture(scope="module")
-def calibrated(truth):
-    """The driver's limits on a rig file that describes the truth (support.truth_calibration)."""
-    return load_safety_limits(params=calibrated_params(truth))
 
 
 def _true_positions(h) -> np.ndarray:

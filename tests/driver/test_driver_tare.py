@@ -11,25 +11,16 @@ import numpy as np
 import pytest
 
 from vsm_control.canbus import cia402
-from vsm_control.config import config_path
-from vsm_control.driver.safety import CommandRejected, load_safety_limits
+from vsm_control.driver.safety import CommandRejected
 from vsm_control.driver.states import DriverFault
 from vsm_control.driver.tare import TareRefused, requested_samples, tare_statistics
 from vsm_sim.sensors import RigSensors
-from vsm_sim.sim_config import SIM_PACKAGE
-from vsm_sim.truth import load_truth
 
 from support.driver_harness import rig_and_driver
-from support.truth_calibration import calibrated_params
 
 DYNAMIC = {"cycle_period": 0.004}
 SAMPLES = 400
 FORCE_COUNT, ANGLE_COUNT = 0.1, 1e-4       # [N], [rad] the measuring module's resolution (can_bus.yaml)
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return load_truth(config_path("truth_moderate.yaml", SIM_PACKAGE))
 
 
 def _preload(h, dq: float = -0.004) -> None:
@@ -39,11 +30,10 @@ def _preload(h, dq: float = -0.004) -> None:
     h.wait_cycles(50)
 
 
-def test_tare_with_fixtures_gives_the_truths_offsets(truth):
+def test_tare_with_fixtures_gives_the_truths_offsets(truth, calibrated):
     """On the rig file calibrated from the truth (support.truth_calibration): Tare answers the raw
     offsets, while the corrected measurement (what RigState carries) reads zero in the tare state."""
-    limits = load_safety_limits(params=calibrated_params(truth))
-    with rig_and_driver(truth=truth, limits=limits, sensors=RigSensors.from_file(), **DYNAMIC) as h:
+    with rig_and_driver(truth=truth, limits=calibrated, sensors=RigSensors.from_file(), **DYNAMIC) as h:
         _preload(h)
         h.cycle.enter_tare()
         assert h.cycle.state == "TARE"

@@ -12,10 +12,12 @@ Everything waits on topics and node states, never on fixed sleeps.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import deque
 from pathlib import Path
+from typing import Callable, Iterator
 
 import numpy as np
 import rclpy
@@ -207,3 +209,21 @@ class RigSystem(Node):
             if proc.log_path.exists():
                 parts.append(f"--- {proc.name} ---\n{proc.log_path.read_text()[-2500:]}")
         return "\n".join(parts)
+
+
+@contextlib.contextmanager
+def rig_system(log_dir: Path, start: Callable[[RigSystem], None] = RigSystem.start, **kwargs) -> Iterator[RigSystem]:
+    """rclpy initialised and a RigSystem(log_dir, **kwargs) started by `start(system)` (default: rig,
+    driver, controller); on a failure its processes' logs are printed; afterwards every process stopped."""
+    rclpy.init()
+    system = RigSystem(log_dir, **kwargs)
+    try:
+        start(system)
+        yield system
+    except Exception:
+        print(system.logs())
+        raise
+    finally:
+        system.stop()
+        system.destroy_node()
+        rclpy.shutdown()

@@ -14,6 +14,8 @@ from vsm_control.model import kinematics
 from vsm_control.model.calibration import SensorCalibration
 from vsm_control.model.params import load_params
 
+from test_driver_safety import _consistent          # forces that agree with each leg's spring model
+
 LEGS = {"spring": {"legs": [{"chamber_a": {"p0": 1.2e5}}, {}, {"chamber_b": {"p0": 0.9e5, "V0": 1.2e-5}}]}}
 FRICTION = [0.0, 12.0, 4.0]
 
@@ -24,13 +26,6 @@ def per_leg():
     params = load_params().derive({**LEGS, "calibration": {"seal_friction": FRICTION}})
     assert not params.has_common_spring
     return load_safety_limits(params=params)
-
-
-def _consistent(limits, q_a, pose=(0.0, 0.0)) -> Measurement:
-    lengths = kinematics.leg_lengths(limits.params, pose)
-    forces = [law.force(q) for law, q in zip(limits.params.laws, lengths - np.asarray(q_a))]
-    lu = kinematics.load_unit_leg_lengths(limits.params.load_unit, pose)
-    return Measurement(np.asarray(q_a, float), np.asarray(forces), np.asarray(pose, float), lu, np.zeros(2))
 
 
 def test_each_leg_uses_its_own_spring_law(per_leg):
