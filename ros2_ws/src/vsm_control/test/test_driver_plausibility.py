@@ -77,7 +77,8 @@ def test_the_band_is_floor_plus_relative_force_plus_seal_friction(per_leg):
             assert all(v is None for v in verdicts[:-1])
             assert (verdicts[-1] is not None) == faults, (leg, excess, verdicts[-1])
             if faults:
-                assert verdicts[-1].startswith(f"leg {leg + 1} sensors implausible") and f"+-{band:.1f} N" in verdicts[-1]
+                assert verdicts[-1].startswith(f"leg {leg + 1} sensors implausible")
+                assert f"+-{band:.1f} N" in verdicts[-1]
     # the same mismatch without the calibrated friction of leg 2 (12 N) faults
     plain = load_safety_limits(params=load_params().derive(LEGS))
     mon = FeedbackMonitor(plain)
@@ -118,7 +119,8 @@ def test_sensor_corrections_invert_the_calibrations_sensor_laws():
         raw_f, raw_x = cal.sensor_forces(true_f), cal.sensor_pose(true_x)
         raw = Measurement(np.full(3, 0.3), raw_f[:3], raw_x, np.full(2, 0.28), raw_f[3:])
         out = corr.apply(raw)
-        assert np.allclose(out.leg_forces, true_f[:3], atol=1e-12) and np.allclose(out.load_forces, true_f[3:], atol=1e-12)
+        assert np.allclose(out.leg_forces, true_f[:3], atol=1e-12)
+        assert np.allclose(out.load_forces, true_f[3:], atol=1e-12)
         assert np.allclose(out.pose, true_x, atol=1e-15)
         assert np.allclose(out.leg_forces, cal.correct_forces(raw_f)[:3], atol=1e-12)
         assert out.actuator_positions is raw.actuator_positions and out.load_positions is raw.load_positions

@@ -31,7 +31,7 @@ STIFFNESS_ESTIMATE = "vsm/stiffness_estimate"  # vsm_interfaces/StiffnessEstimat
 RECOVER = "vsm/recover"                        # std_srvs/Trigger                 driver
 HOME = "vsm/home"                              # std_srvs/Trigger                 driver: home the incremental drives
 TARE = "vsm/tare"                              # vsm_interfaces/Tare              driver: sensor offsets in the tare state
-TARE_STATE = "vsm/tare_state"                  # std_srvs/SetBool                 driver: enter (true) / leave the tare state
+TARE_STATE = "vsm/tare_state"                  # std_srvs/SetBool                 driver: enter (true) / leave tare
 SOLVE_INVERSE = "vsm/solve_inverse"            # vsm_interfaces/SolveInverse      controller
 
 # ---- node names ------------------------------------------------------------------------------------

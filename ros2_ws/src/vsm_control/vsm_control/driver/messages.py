@@ -1,8 +1,9 @@
 """ROS messages of a cycle snapshot: RigState and sensor_msgs/JointState (also used by bench/bench_driver.py).
 
 RigState carries the calibrated measurement (driver.corrections: forces and pose corrected by the rig
-file's calibration section) and `homed` per drive. RigState.bus_state: BUS_FAULT in FAULT, BUS_WARNING while `bus_warnings` has a reason (the
-cycle's own warnings, or fewer than WARN_COMPLETE_FRACTION of the recent cycles complete), else BUS_OK.
+file's calibration section) and `homed` per drive. RigState.bus_state: BUS_FAULT in FAULT, BUS_WARNING
+while `bus_warnings` has a reason (the cycle's own warnings, or fewer than WARN_COMPLETE_FRACTION of
+the recent cycles complete), else BUS_OK.
 Units SI; joint names of urdf/vsm_rig.urdf.
 """
 from __future__ import annotations

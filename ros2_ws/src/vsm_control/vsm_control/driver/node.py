@@ -165,6 +165,11 @@ class DriverNode(LifecycleNode):
         self.session.cycle.fault_listeners.append(self._on_fault)
         self._create_ros_entities()
         self.get_logger().info(f"configured on {where}: {self.bus.load.describe()}")
+        lim, cal = self.limits, self.limits.params.calibration
+        self.get_logger().info(
+            f"rig file {self.limits.params.source}: calibration {'ideal' if cal.is_ideal else 'applied'}; sensor "
+            f"cross-check band {lim.plausibility_tolerance:g} N + {lim.plausibility_relative_tolerance:g} |F| + "
+            f"seal friction {list(cal.seal_friction)} N")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

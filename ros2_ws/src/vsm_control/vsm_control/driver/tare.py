@@ -68,7 +68,8 @@ def requested_samples(samples: int, limits: SafetyLimits) -> int:
     """The samples a request asks for (0: the configured default); TareRefused beyond the bounds."""
     n = limits.tare_samples if samples == 0 else int(samples)
     if not 2 <= n <= limits.tare_max_samples:
-        raise TareRefused(f"samples = {samples}: must be 0 (default {limits.tare_samples}) or 2..{limits.tare_max_samples}")
+        raise TareRefused(f"samples = {samples}: must be 0 (default {limits.tare_samples}) "
+                          f"or 2..{limits.tare_max_samples}")
     return n
 
 
