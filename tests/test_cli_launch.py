@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from support.cli import CliDomain, Launch, domain_for
+from support.cli import CliDomain, domain_for, launched
 
 pytestmark = pytest.mark.integration
 
@@ -39,8 +39,8 @@ def _pitch(cli: CliDomain, ns: str = "") -> float:
 
 
 def test_sim_launch_autostart_and_cli_verbs(cli):
-    launch = Launch(cli, "vsm_bringup", "sim_rig.launch.py", "autostart:=true", "use_robot_state_publisher:=false")
-    try:
+    with launched(cli, "vsm_bringup", "sim_rig.launch.py", "autostart:=true",
+                  "use_robot_state_publisher:=false") as launch:
         launch.wait_output(r"vsm_driver active: drives enabled", START_TIMEOUT)
         # The daemon discovers the nodes within seconds, as a user sees it too.
         cli.ros2_until("lifecycle", "get", "/vsm_driver", expect="active", timeout=20.0)
@@ -78,16 +78,11 @@ def test_sim_launch_autostart_and_cli_verbs(cli):
         assert len(launch.seen) >= 3
         launch.interrupt()
         assert launch.leftovers() == []
-    except BaseException:
-        print(launch.output()[-6000:])
-        launch.kill()
-        raise
 
 
 def test_lifecycle_by_hand_in_a_namespace(cli):
-    launch = Launch(cli, "vsm_bringup", "sim_rig.launch.py", "autostart:=false", "namespace:=rig1",
-                    "use_robot_state_publisher:=false")
-    try:
+    with launched(cli, "vsm_bringup", "sim_rig.launch.py", "autostart:=false", "namespace:=rig1",
+                  "use_robot_state_publisher:=false") as launch:
         launch.wait_output(r"vsm_sim rig ready", START_TIMEOUT)
         cli.ros2_until("lifecycle", "get", "/rig1/vsm_driver", expect="unconfigured", timeout=START_TIMEOUT)
         cli.ros2_until("lifecycle", "set", "/rig1/vsm_driver", "configure", expect="Transitioning successful")
@@ -107,23 +102,14 @@ def test_lifecycle_by_hand_in_a_namespace(cli):
         cli.wait(lambda: abs(_pitch(cli, "/rig1") + 0.05) < POSE_TOL, MOVE_TIMEOUT, "the ankle at pitch -0.05 rad")
         launch.interrupt()
         assert launch.leftovers() == []
-    except BaseException:
-        print(launch.output()[-6000:])
-        launch.kill()
-        raise
 
 
 def test_failing_node_ends_the_launch_without_orphans(cli, tmp_path):
     bad = tmp_path / "controller_bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    objective: no_such_objective\n")
-    launch = Launch(cli, "vsm_bringup", "sim_rig.launch.py", f"controller_params:={bad}",
-                    "use_robot_state_publisher:=false")
-    try:
+    with launched(cli, "vsm_bringup", "sim_rig.launch.py", f"controller_params:={bad}",
+                  "use_robot_state_publisher:=false") as launch:
         launch.wait_output(r"vsm_controller exited \(code [1-9]\d*\): stopping every process", START_TIMEOUT)
         launch.wait_exit(60.0)
         assert len(launch.seen) >= 2              # the rig and the driver had started
         assert launch.leftovers() == []
-    except BaseException:
-        print(launch.output()[-6000:])
-        launch.kill()
-        raise

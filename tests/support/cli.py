@@ -11,8 +11,9 @@ import re
 import signal
 import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import psutil
 
@@ -146,3 +147,16 @@ class Launch:
             except psutil.NoSuchProcess:
                 pass
         self._log.close()
+
+
+@contextmanager
+def launched(cli: CliDomain, package: str, file: str, *args: str) -> Iterator[Launch]:
+    """A `Launch` for the with-block; if the block fails, its output is printed and every process
+    it started is killed (nothing survives a failed test)."""
+    launch = Launch(cli, package, file, *args)
+    try:
+        yield launch
+    except BaseException:
+        print(launch.output()[-6000:])
+        launch.kill()
+        raise
