@@ -59,6 +59,10 @@ class CliDomain:
     def field(self, topic: str, field: str, *extra: str, timeout: float = CLI_TIMEOUT) -> str:
         """One value of `topic` as `ros2 topic echo --once --field` prints it."""
         out = self.ros2("topic", "echo", "--once", "--field", field, *extra, topic, timeout=timeout).stdout
+        # ros2 topic echo reports lost messages (QoS events) in the same stream, not always on a line
+        # of its own: drop that notice, keep the value.
+        out = re.sub(r"A message was lost!!!\s*total count change:\s*\d+\s*total count:\s*\d+", "", out)
+        out = re.sub(r"^\s*---\s*\n", "", out)            # a separator the notice left in front
         return out.split("\n---")[0].strip()
 
     def wait(self, condition: Callable[[], bool], timeout: float, what: str, period: float = 0.5) -> None:
