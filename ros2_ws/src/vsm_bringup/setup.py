@@ -25,6 +25,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
+            "calibrate = vsm_bringup.calibrate.tool:main",
             "gait_demo = vsm_bringup.demo.gait_demo:main",
             "rig_with_driver = vsm_bringup.rig_with_driver:main",
         ],

@@ -121,12 +121,14 @@ def rig_process(log_dir: Path, port: int, ros: bool = False, truth: str | os.Pat
                           log_dir / "rig.log")
 
 
-def remote_rig_driver_process(log_dir: Path, port: int, rig_params: str | os.PathLike | None = None) -> ManagedProcess:
+def remote_rig_driver_process(log_dir: Path, port: int, rig_params: str | os.PathLike | None = None,
+                              extra: list[str] = ()) -> ManagedProcess:
     """The driver on the rig process's bridge (interface=remote: the code path of socketcan on the
-    rig, only the interface differs), at BRIDGE_CYCLE_PERIOD; `rig_params` as driver_process."""
+    rig, only the interface differs), at BRIDGE_CYCLE_PERIOD; `rig_params` as driver_process, `extra`
+    more ROS arguments (e.g. -p driver_config:=...)."""
     return driver_process(log_dir, "driver_sim.yaml", [
         "-p", "interface:=remote", "-p", f"channel:=ws://127.0.0.1:{port}/",
-        "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}"], rig_params=rig_params)
+        "-p", f"cycle_period:={BRIDGE_CYCLE_PERIOD}", *extra], rig_params=rig_params)
 
 
 def rig_with_driver_process(log_dir: Path, extra: list[str] = (), truth: str | os.PathLike | None = None,
@@ -145,6 +147,19 @@ def controller_process(log_dir: Path, params_file: str = "controller.yaml", extr
     return ManagedProcess("controller", [executable("vsm_control", "controller"), "--ros-args",
                                          "--params-file", ros_params_file(params_file), *_rig_params_args(rig_params),
                                          *extra], log_dir / "controller.log")
+
+
+RIG_READY = "vsm_sim rig ready"    # the simulated rig process's line once its devices answer on the bus
+
+
+def start_processes(processes, timeout: float) -> None:
+    """Start `processes` in order; after the simulated rig's ("rig"), wait up to `timeout` [s] for its
+    ready line, so that the driver connects to devices that answer."""
+    for proc in processes:
+        proc.start()
+        if proc.name == "rig":
+            wait_until(lambda: RIG_READY in proc.log_path.read_text(), timeout, lambda: time.sleep(0.05),
+                       "the rig process ready")
 
 
 class NodeSpinner:

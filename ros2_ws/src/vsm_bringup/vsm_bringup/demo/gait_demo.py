@@ -24,7 +24,6 @@ import math
 import signal
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +37,8 @@ from vsm_control import topics
 from vsm_bringup.demo import report
 from vsm_bringup.demo.recorder import McapRecorder
 from vsm_bringup.system import (LifecycleClient, NodeSpinner, controller_process, free_port, rig_with_driver_process,
-                                     remote_rig_driver_process, rig_process, wait_until)
+                                     remote_rig_driver_process, rig_process, start_processes, wait_until)
+from vsm_control.calibration.evaluation import gait_plan
 from vsm_control.model import gait, stiffness
 from vsm_control.config import config_path, load_yaml
 from vsm_control.model.params import load_params
@@ -113,7 +113,10 @@ class DemoNode(Node):
         self.load_pub.publish(load)
 
 
-def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: float, torque: float, targets) -> dict:
+def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: float, torque: float, targets,
+               truth=None) -> dict:
+    """One CSV row; `truth` (demo.truth_eval.TruthStiffness, with --truth) adds the true K at the
+    measured configuration."""
     rs, cs, cmd = node.rig_state, node.controller_state, node.command
     row = {"time": t, "phase": phase, "stance_percent": pct, "setpoint_pitch": pitch, "setpoint_roll": 0.0,
            "load_torque_pitch": torque, "load_torque_roll": 0.0,
@@ -129,6 +132,8 @@ def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: 
             row["measured_k_pitch"], row["measured_k_roll"] = k[0, 0], k[1, 1]
         except ValueError:
             pass
+        if truth is not None:
+            row.update(truth.row(rs))
     if cs is not None:
         row["controller_status"] = cs.status
         for i in range(3):
@@ -142,24 +147,17 @@ def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: 
     return row
 
 
-def demo_load_scale(params, profile, phases, margin: float) -> float:
-    """The gait load scale for the demo: the rig's admissible scale (gait.rig_torque_scale, VSM and
-    control-unit legs, times `margin`), lowered until every phase's objective has a solution at
-    every stance point within the limits the controller plans with (its limit_margin), so the
-    controller never has to hold a command while the load keeps growing."""
+def demo_plan(params, profile, phases, margin: float):
+    """The gait load scale and the phases' stiffness targets for this rig file
+    (vsm_control.calibration.evaluation.gait_plan): targets the rig model cannot reach at every stance
+    pose are lowered into reach, then the rig's admissible scale (times `margin`) is lowered until
+    every phase has a solution at every stance point within the limits the controller plans with
+    (its limit_margin), so the controller never has to hold a command while the load keeps growing."""
     ros_params = load_yaml(config_path("controller.yaml", package="vsm_bringup"))["/**"]["ros__parameters"]
-    limit_margin = float(ros_params.get("limit_margin", 1.0))
-    limits = replace(params.limits, max_leg_force=limit_margin * params.limits.max_leg_force,
-                     max_chamber_pressure=limit_margin * params.limits.max_chamber_pressure)
-    modes = profile.study["modes"]
-    scale = gait.rig_torque_scale(params, profile, margin=margin)
-    for _ in range(30):
-        runs = [gait.solve_stance(params, profile, phase, modes[phase], torque_scale=scale, limits=limits,
-                                  back_compute=False) for phase in phases]
-        if all(run.success.all() for run in runs):
-            return scale
-        scale *= 0.9
-    raise DemoError("no gait load scale lets every phase solve within the controller's limits")
+    try:
+        return gait_plan(params, profile, phases, margin, limit_margin=float(ros_params.get("limit_margin", 1.0)))
+    except ValueError as exc:
+        raise DemoError(str(exc)) from None
 
 
 def run(args) -> int:
@@ -167,10 +165,20 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     params = load_params(args.params)
     profile = gait.load_stance_profile()
-    scale = demo_load_scale(params, profile, args.phases, args.margin)
+    plan = demo_plan(params, profile, args.phases, args.margin)
+    scale = plan.scale
+    truth = None
+    if args.truth is not None:
+        from vsm_bringup.demo.truth_eval import TruthStiffness
+        truth = TruthStiffness(args.truth, params)
     pct_grid, pitch_grid, torque_grid = profile.sample(201)
     torque_grid = torque_grid * profile.body_mass * scale
     modes = profile.study["modes"]
+    for phase in args.phases:
+        wanted = {k: float(modes[phase][k]) for k in ("pitch_stiffness", "roll_stiffness") if k in modes[phase]}
+        if plan.targets[phase] != wanted:
+            print(f"[demo] {phase}: stiffness targets {wanted} Nm/rad are out of this rig's reach; running "
+                  f"{ {k: round(v, 1) for k, v in plan.targets[phase].items()} } Nm/rad", file=sys.stderr)
     print(f"[demo] gait load scale {scale:.4f} (peak {np.max(np.abs(torque_grid)):.2f} Nm of "
           f"{np.max(np.abs(profile.sample(201)[2])) * profile.body_mass:.1f} Nm for {profile.body_mass:.0f} kg)",
           file=sys.stderr)
@@ -189,11 +197,7 @@ def run(args) -> int:
     recorder = None
     rows_by_phase: dict[str, list] = {}
     try:
-        for proc in processes:
-            proc.start()
-            if proc.name == "rig":
-                wait_until(lambda: "vsm_sim rig ready" in proc.log_path.read_text(), args.startup_timeout,
-                           lambda: time.sleep(0.05), "the rig process ready")
+        start_processes(processes, args.startup_timeout)
         lifecycle = LifecycleClient(node, spin=node.spin)
         print("[demo] waiting for the driver ...", file=sys.stderr)
         lifecycle.wait_ready(args.startup_timeout)
@@ -215,7 +219,7 @@ def run(args) -> int:
         print("[demo] rig enabled; running the stance phase", file=sys.stderr)
         t_start = time.monotonic()
         for phase in args.phases:
-            cfg = modes[phase]
+            cfg = plan.targets[phase]
             targets = (float(cfg.get("pitch_stiffness", math.nan)), float(cfg.get("roll_stiffness", math.nan)))
             rows: list[dict] = []
             # Settle at the stance's first pose and load before the clock of the phase starts.
@@ -234,7 +238,7 @@ def run(args) -> int:
                 torque = float(np.interp(pct, pct_grid, torque_grid))
                 node.publish(pitch, torque, phase, targets)
                 if elapsed >= args.settle:
-                    rows.append(sample_row(params, node, now - t_start, phase, pct, pitch, torque, targets))
+                    rows.append(sample_row(params, node, now - t_start, phase, pct, pitch, torque, targets, truth))
                 if node.rig_state is not None and node.rig_state.bus_state == RigState.BUS_FAULT:
                     raise DemoError(f"rig fault during the demo: {node.rig_state.fault_reason}")
                 bar.update(elapsed)

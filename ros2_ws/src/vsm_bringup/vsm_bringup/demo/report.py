@@ -1,5 +1,8 @@
 """The gait demo's report: CSV of the sampled telemetry, PNG plots like thesis Fig. 4.14-4.16 and
-a summary table of tracking and stiffness errors. Plain numpy/matplotlib, no ROS."""
+a summary table of tracking and stiffness errors. Plain numpy/matplotlib, no ROS.
+
+With --truth the rows carry the true K at the measured configuration (demo.truth_eval) and the
+summary its rms relative error against the controller's commanded K (the solution's)."""
 from __future__ import annotations
 
 import csv
@@ -22,6 +25,7 @@ COLUMNS = [
     "measured_q_f_1", "measured_q_f_2", "measured_q_f_3",
     "solution_k_pitch", "solution_k_roll", "solution_k_offdiag",
     "measured_k_pitch", "measured_k_roll",
+    "true_k_pitch", "true_k_roll", "true_k_offdiag",
     "controller_status", "rig_enabled",
 ]
 
@@ -70,26 +74,37 @@ def phase_summary(rows: list[dict]) -> dict:
             out[f"k_{axis}_solution_rel_error_max"] = _max_abs((solution - target) / target)
             out[f"k_{axis}_measured_rel_error_rms"] = _rms((measured - target) / target)
         out[f"k_{axis}_measured_vs_solution_rel_error_rms"] = _rms((measured - solution) / solution)
+        true = _column(rows, f"true_k_{axis}")
+        if np.isfinite(true).any():
+            out[f"k_{axis}_true_vs_solution_rel_error_rms"] = _rms((true - solution) / solution)
     return out
 
 
 def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str:
+    truth = any("k_pitch_true_vs_solution_rel_error_rms" in s for s in summaries.values())
     lines = [f"gait load scale: {torque_scale:.4f} of a {body_mass:.0f} kg robot's stance torque "
              f"(peak {1.8 * body_mass * torque_scale:.2f} Nm of {1.8 * body_mass:.0f} Nm), from the rig's limits with margin",
              "",
              f"{'phase':24s} {'pitch rms':>10s} {'pitch max':>10s} {'roll rms':>10s} {'roll max':>10s} "
-             f"{'|tau| max':>10s} {'k_p err':>9s} {'k_r err':>9s}",
+             f"{'|tau| max':>10s} {'k_p err':>9s} {'k_r err':>9s}" + (f" {'true k_p':>9s} {'true k_r':>9s}" if truth else ""),
              f"{'':24s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[N]':>10s} "
-             f"{'[%]':>9s} {'[%]':>9s}"]
+             f"{'[%]':>9s} {'[%]':>9s}" + (f" {'[%]':>9s} {'[%]':>9s}" if truth else "")]
     for phase, s in summaries.items():
         kp = s.get("k_pitch_measured_rel_error_rms", s["k_pitch_measured_vs_solution_rel_error_rms"])
         kr = s.get("k_roll_measured_rel_error_rms", s["k_roll_measured_vs_solution_rel_error_rms"])
-        lines.append(f"{phase:24s} {1e3 * s['pitch_rms_error_rad']:10.3f} {1e3 * s['pitch_max_error_rad']:10.3f} "
-                     f"{1e3 * s['roll_rms_error_rad']:10.3f} {1e3 * s['roll_max_error_rad']:10.3f} "
-                     f"{s['max_measured_leg_force_N']:10.1f} {100 * kp:9.2f} {100 * kr:9.2f}")
+        line = (f"{phase:24s} {1e3 * s['pitch_rms_error_rad']:10.3f} {1e3 * s['pitch_max_error_rad']:10.3f} "
+                f"{1e3 * s['roll_rms_error_rad']:10.3f} {1e3 * s['roll_max_error_rad']:10.3f} "
+                f"{s['max_measured_leg_force_N']:10.1f} {100 * kp:9.2f} {100 * kr:9.2f}")
+        if truth:
+            line += (f" {100 * s.get('k_pitch_true_vs_solution_rel_error_rms', math.nan):9.2f}"
+                     f" {100 * s.get('k_roll_true_vs_solution_rel_error_rms', math.nan):9.2f}")
+        lines.append(line)
     lines.append("")
     lines.append("k err: rms relative error of the stiffness computed from the measured leg forces and pose "
                  "against the target (predefined) or against the commanded solution (energy-optimal)")
+    if truth:
+        lines.append("true k: rms relative error of the truth's stiffness at the measured configuration (the "
+                     "simulated rig's own parameters) against the controller's commanded K")
     return "\n".join(lines)
 
 
@@ -129,6 +144,9 @@ def plot_report(out_dir: Path, rows_by_phase: dict, torque_scale: float) -> list
         for axis in ("pitch", "roll"):
             line, = ax.plot(pct, _column(rows, f"measured_k_{axis}"), label=f"k_{axis} from measurements")
             ax.plot(pct, _column(rows, f"solution_k_{axis}"), "--", color=line.get_color(), label=f"k_{axis} solution")
+            true = _column(rows, f"true_k_{axis}")
+            if np.isfinite(true).any():
+                ax.plot(pct, true, "-.", color=line.get_color(), label=f"k_{axis} truth (measured configuration)")
             target = _column(rows, f"target_{axis}_stiffness")
             if np.isfinite(target).any():
                 ax.plot(pct, target, ":", color=line.get_color(), label=f"k_{axis} target")
