@@ -55,14 +55,22 @@ def test_row_is_the_truths_stiffness_at_that_configuration(evaluator):
 
 
 def test_report_summarises_the_true_stiffness_error():
+    """rms over all samples and over the settled ones (actuators within SETTLED_TOL of the solution)."""
+    errors, gaps = (0.01, -0.02, 0.03, 0.5), (0.0, 1e-4, 0.0, 3e-3)      # the last: the command still ramping
     rows = [{"measured_pitch": 0.0, "setpoint_pitch": 0.0, "measured_roll": 0.0, "setpoint_roll": 0.0,
              "solution_k_pitch": 800.0, "solution_k_roll": 900.0, "true_k_pitch": 800.0 * (1 + e),
              "true_k_roll": 900.0 * (1 - e), "measured_leg_force_1": 10.0, "target_pitch_stiffness": 800.0,
-             "target_roll_stiffness": 900.0} for e in (0.01, -0.02, 0.03)]
+             "target_roll_stiffness": 900.0, **{f"solution_q_a_{i}": 0.3 for i in (1, 2, 3)},
+             **{f"measured_q_a_{i}": 0.3 + gap for i in (1, 2, 3)}} for e, gap in zip(errors, gaps)]
     summary = report.phase_summary(rows)
-    expected = float(np.sqrt(np.mean(np.square([0.01, -0.02, 0.03]))))
-    assert summary["k_pitch_true_vs_solution_rel_error_rms"] == pytest.approx(expected, rel=1e-12)
-    assert summary["k_roll_true_vs_solution_rel_error_rms"] == pytest.approx(expected, rel=1e-12)
+    every = float(np.sqrt(np.mean(np.square(errors))))
+    expected = float(np.sqrt(np.mean(np.square(errors[:3]))))
+    assert summary["k_pitch_true_vs_solution_rel_error_rms"] == pytest.approx(every, rel=1e-12)
+    assert summary["k_pitch_true_vs_solution_rel_error_rms_settled"] == pytest.approx(expected, rel=1e-12)
+    assert summary["k_roll_true_vs_solution_rel_error_rms_settled"] == pytest.approx(expected, rel=1e-12)
+    assert summary["settled_fraction"] == pytest.approx(0.75)
+    rows = rows[:3]
+    summary = report.phase_summary(rows)
     table = report.summary_table({"predefined_stiffness": summary}, 0.04, 63.0)
     assert "true k_p" in table and f"{100 * expected:9.2f}" in table
     assert "true k_p" not in report.summary_table({"p": report.phase_summary([{k: v for k, v in rows[0].items()

@@ -6,6 +6,11 @@ stance phase of config/gait_stance.yaml once per phase (predefined stiffness, th
 the control unit applies the gait torque profile, scaled to what the rig's limits admit
 (vsm_control.model.gait.rig_torque_scale, with margin; the driver's limits stay as configured), and
 the controller tracks the ankle angle, the setpoint carrying the same torque as feed-forward.
+Stiffness targets the rig file's springs cannot reach at every stance pose (a calibrated rig with
+dead volume is softer than the thesis's) are lowered into reach first, and said so
+(vsm_control.calibration.evaluation.gait_plan). With --truth each sample also carries the truth's
+stiffness at the measured configuration (demo.truth_eval), and the summary its error against the
+controller's commanded K.
 Telemetry goes to an MCAP bag and a CSV; the report has PNG plots and a printed summary table.
 
 Why the rig is its own process by default: there the dynamic rig model has an interpreter (and a
@@ -137,6 +142,7 @@ def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: 
     if cs is not None:
         row["controller_status"] = cs.status
         for i in range(3):
+            row[f"solution_q_a_{i + 1}"] = cs.actuator_lengths[i]
             row[f"solution_leg_force_{i + 1}"] = cs.leg_forces[i]
             row[f"solution_q_f_{i + 1}"] = cs.spring_deflections[i]
         row["solution_k_pitch"], row["solution_k_offdiag"], row["solution_k_roll"] = (

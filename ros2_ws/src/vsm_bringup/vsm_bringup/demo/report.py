@@ -2,7 +2,11 @@
 a summary table of tracking and stiffness errors. Plain numpy/matplotlib, no ROS.
 
 With --truth the rows carry the true K at the measured configuration (demo.truth_eval) and the
-summary its rms relative error against the controller's commanded K (the solution's)."""
+summary its rms relative error against the controller's commanded K (the solution's), over all
+samples and over the settled ones: those where the rig's actuators have reached the solution's
+lengths (measured within SETTLED_TOL per leg; the controller ramps its command at
+max_actuator_speed, so after the solution jumps, e.g. between the weighted fit's negative- and
+positive-preload branches, the rig passes through other preloads for a while)."""
 from __future__ import annotations
 
 import csv
@@ -10,6 +14,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+SETTLED_TOL = 2e-4     # [m] |measured q_a - solution q_a| per leg for a settled sample
 
 # One row per demo sample; SI units (rad, N, m, Nm, Nm/rad, s).
 COLUMNS = [
@@ -19,6 +25,7 @@ COLUMNS = [
     "measured_pitch", "measured_roll",
     "commanded_q_a_1", "commanded_q_a_2", "commanded_q_a_3",
     "measured_q_a_1", "measured_q_a_2", "measured_q_a_3",
+    "solution_q_a_1", "solution_q_a_2", "solution_q_a_3",
     "solution_leg_force_1", "solution_leg_force_2", "solution_leg_force_3",
     "measured_leg_force_1", "measured_leg_force_2", "measured_leg_force_3",
     "solution_q_f_1", "solution_q_f_2", "solution_q_f_3",
@@ -76,8 +83,18 @@ def phase_summary(rows: list[dict]) -> dict:
         out[f"k_{axis}_measured_vs_solution_rel_error_rms"] = _rms((measured - solution) / solution)
         true = _column(rows, f"true_k_{axis}")
         if np.isfinite(true).any():
-            out[f"k_{axis}_true_vs_solution_rel_error_rms"] = _rms((true - solution) / solution)
+            rel = (true - solution) / solution
+            settled = _settled(rows)
+            out[f"k_{axis}_true_vs_solution_rel_error_rms"] = _rms(rel)
+            out[f"k_{axis}_true_vs_solution_rel_error_rms_settled"] = _rms(rel[settled])
+            out["settled_fraction"] = float(np.mean(settled))
     return out
+
+
+def _settled(rows) -> np.ndarray:
+    """Samples whose actuators have reached the controller's solution (SETTLED_TOL)."""
+    gap = np.stack([np.abs(_column(rows, f"measured_q_a_{i}") - _column(rows, f"solution_q_a_{i}")) for i in (1, 2, 3)])
+    return np.all(gap <= SETTLED_TOL, axis=0)
 
 
 def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str:
@@ -105,6 +122,11 @@ def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str
     if truth:
         lines.append("true k: rms relative error of the truth's stiffness at the measured configuration (the "
                      "simulated rig's own parameters) against the controller's commanded K")
+        for phase, s in summaries.items():
+            if "settled_fraction" in s:
+                lines.append(f"  {phase}: {100 * s['settled_fraction']:.0f} % of the samples settled (actuators at the "
+                             f"solution's lengths), there true k_p {100 * s['k_pitch_true_vs_solution_rel_error_rms_settled']:.2f} %, "
+                             f"true k_r {100 * s['k_roll_true_vs_solution_rel_error_rms_settled']:.2f} %")
     return "\n".join(lines)
 
 
