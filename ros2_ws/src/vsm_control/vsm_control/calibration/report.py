@@ -116,7 +116,7 @@ def write_summary(path_txt, path_json, result: FitResult, rows: list[dict], extr
 
 def plot_report(path, result: FitResult, nominal_theta, rows: list[dict]) -> Path:
     """PNG: residuals before/after, the identified spring laws against the nominal, identified vs
-    nominal per parameter (in prior standard deviations; the truth where known), singular values."""
+    the prior per parameter (in prior standard deviations; the truth where known), singular values."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -173,8 +173,9 @@ def plot_report(path, result: FitResult, nominal_theta, rows: list[dict]) -> Pat
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xticks(idx)
     ax.set_xticklabels([r["name"] for r in rows], rotation=90, fontsize=6)
-    ax.set_ylabel("(identified - nominal) / prior std")
-    ax.set_title("identified vs nominal (grey: not identified, the prior's value); bars: +-1 posterior std")
+    ax.set_ylabel("(identified - prior mean) / prior std")
+    ax.set_title("identified vs prior (nominal, tolerance bands' centres, tare)\ngrey: not identified; "
+                 "bars: +-1 posterior std", fontsize=9)
     # singular values
     ax = axes[1, 1]
     s = result.identifiability.singular_values
@@ -182,9 +183,9 @@ def plot_report(path, result: FitResult, nominal_theta, rows: list[dict]) -> Pat
     ax.axhline(1.0, color="r", lw=0.8)
     ax.set_xlabel("index")
     ax.set_ylabel("singular value of the scaled identification Jacobian")
-    weakest = "; ".join(d.describe(3) for d in result.identifiability.weak[:4])
-    ax.set_title("below 1: less information than the prior", fontsize=10)
-    ax.text(0.02, 0.02, weakest, transform=ax.transAxes, fontsize=6, va="bottom", wrap=True)
+    weakest = "\n".join(d.describe(4) for d in result.identifiability.weak[:5])
+    ax.set_title("below 1: less information than the prior (weakest directions listed)", fontsize=9)
+    ax.text(0.02, 0.02, weakest, transform=ax.transAxes, fontsize=6, va="bottom", family="monospace")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=90)
