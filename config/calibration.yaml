@@ -38,7 +38,7 @@ experiment:
   balance_samples: 5           # consecutive samples
 
 fit:
-  max_nfev: 60                 # function evaluations of each Gauss-Newton pass (trust region reflective)
+  max_iterations: 60           # Levenberg-Marquardt iterations of each pass (about 6 are needed)
   passes: 2                    # the second pass reweights the spring-law residuals with the fitted spring rates
   identified_fraction: 0.5     # a parameter counts as identified when the data remove at least this fraction of its prior variance
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from accuracy import K_RTOL, Z_MAX, check_truth_report
+from accuracy import check_truth_report
 from vsm_bringup.calibrate import truth_check
 from vsm_bringup.calibrate.direct import DirectExecutor
 from vsm_bringup.system import executable

@@ -135,6 +135,13 @@ class RosExecutor:
             raise ExperimentAborted(f"the driver rejected {msg.commands_rejected - self._rejected} command(s) "
                                     f"(see its log)")
 
+    def _flush(self) -> None:
+        """Forget the RigStates received so far (e.g. during homing or the tare, when the drives may
+        not follow commands): checks and ramps start from the next one; the rejection count too."""
+        self.node.spin(0.005)
+        self.node.states.clear()
+        self._rejected = None
+
     def _states(self):
         """The RigStates received since the last call, each checked."""
         self._send_goal()
@@ -155,6 +162,7 @@ class RosExecutor:
             raise ExperimentAborted(f"homing failed: {response.message}")
         wait_until(lambda: self.node.rig_state is not None and all(self.node.rig_state.homed), SERVICE_TIMEOUT,
                    lambda: self.node.spin(0.02), "RigState.homed after vsm/home")
+        self._flush()
 
     def _fixture(self, on: bool) -> None:
         if self.simulated:
@@ -169,6 +177,7 @@ class RosExecutor:
             if not sys.stdin.isatty():
                 raise ExperimentAborted(f"the tare state needs the operator ({what}): run on a terminal")
             input(f"[calibrate] {what}, then press Enter ")
+        self._flush()
         deadline = time.monotonic() + FIXTURE_SETTLE
         while time.monotonic() < deadline:
             for _ in self._states():

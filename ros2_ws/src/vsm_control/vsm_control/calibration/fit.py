@@ -54,7 +54,7 @@ class FitResult:
     after: ResidualStats
     n_samples: int                  # samples used (exactly one leg moving fast enough)
     n_residuals: int
-    iterations: int                 # function evaluations over all passes
+    evaluations: int                # residual evaluations over all passes
     seconds: float
     model: MeasurementModel
 
@@ -142,7 +142,7 @@ def fit(samples: Samples, tare: TareResult, nominal: VSMParams, settings: Calibr
     nfev = 0
     for _ in range(settings.fit.passes):
         model.set_whitening(theta_of(z))
-        z, jac, n = levenberg_marquardt(fun, jac_fun, z, lo, hi, settings.fit.max_nfev)
+        z, jac, n = levenberg_marquardt(fun, jac_fun, z, lo, hi, settings.fit.max_iterations)
         nfev += n
     theta = theta_of(z)
     cov_z = np.linalg.inv(jac.T @ jac + np.eye(z.size))
@@ -150,5 +150,5 @@ def fit(samples: Samples, tare: TareResult, nominal: VSMParams, settings: Calibr
     ident = analyse(jac, cov_z, settings.fit.identified_fraction)
     after = residual_stats(model, theta)
     return FitResult(theta=theta, std=np.sqrt(np.diag(cov)), covariance=cov, prior=prior, identifiability=ident,
-                     before=before, after=after, n_samples=model.n, n_residuals=int(jac.shape[0]), iterations=nfev,
+                     before=before, after=after, n_samples=model.n, n_residuals=int(jac.shape[0]), evaluations=nfev,
                      seconds=time.perf_counter() - t0, model=model)

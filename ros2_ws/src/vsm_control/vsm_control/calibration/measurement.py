@@ -39,7 +39,7 @@ from .parameters import N_PARAMS, SLICES, TareResult, unpack
 from .samples import Samples
 
 N_LEGS = 3
-_ANGLE_STEP = 1e-6        # [rad] central-difference step of the angle-offset columns
+_ANGLE_STEP = 1e-6        # [rad] forward-difference step of the angle-offset columns
 
 
 # ---- rotation (eq. 3.2) and leg geometry, vectorised ---------------------------------------------

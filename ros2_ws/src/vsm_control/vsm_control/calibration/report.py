@@ -98,7 +98,7 @@ def summary_text(result: FitResult, rows: list[dict], extra_lines=()) -> str:
               f"{np.array2string(a.torque_rms, precision=3)}",
               f"  whitened [-]        {b.whitened_rms:14.3f} {a.whitened_rms:.3f}   (1 = the sensors' noise)",
               "", f"samples used {result.n_samples}, residuals {result.n_residuals}, "
-              f"evaluations {result.iterations}, fit {result.seconds:.1f} s", "",
+              f"evaluations {result.evaluations}, fit {result.seconds:.1f} s", "",
               "not separable by this experiment (singular value < 1: the prior decides; std ~ the prior's):"]
     lines += [f"  {d.describe(5)}" for d in result.identifiability.weak]
     lines += ["known degeneracies:"] + [f"  {t}" for t in KNOWN_DEGENERACIES]

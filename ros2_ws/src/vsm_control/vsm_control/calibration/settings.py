@@ -71,9 +71,11 @@ class ExperimentSettings:
 
 @dataclass(frozen=True)
 class FitSettings:
-    max_nfev: int
-    passes: int
-    identified_fraction: float
+    """The least-squares fit (vsm_control.calibration.fit)."""
+
+    max_iterations: int           # Levenberg-Marquardt iterations per pass
+    passes: int                   # passes, each with the noise model re-evaluated at the last result
+    identified_fraction: float    # [-] data share of a parameter's information to call it identified
 
 
 @dataclass(frozen=True)
@@ -93,7 +95,7 @@ _EXPERIMENT = {"pitch": "angles", "roll": "angles", "sweep_speed": "positive", "
                "settle_time": "nonneg", "min_piston_speed": "positive", "tare_samples": ("int", 2, None),
                "sample_period": "positive", "balance_tolerance": "positive", "balance_relative": "nonneg",
                "balance_samples": ("int", 1, None)}
-_FIT = {"max_nfev": ("int", 1, None), "passes": ("int", 1, 5), "identified_fraction": "positive"}
+_FIT = {"max_iterations": ("int", 1, None), "passes": ("int", 1, 5), "identified_fraction": "positive"}
 
 
 def _section(data: Mapping, where: str, spec: dict) -> dict:
