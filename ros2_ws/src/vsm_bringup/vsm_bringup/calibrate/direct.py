@@ -66,7 +66,7 @@ class DirectExecutor:
         self.speed = 0.0
         self.steps = 0
         self.last = None
-        self.max_mismatch = 0.0      # [N] largest |measured - nominal model| leg force seen (the cross-check's margin)
+        self.max_mismatch = 0.0      # [N] largest |measured - nominal model| leg force of the samples (cross-check's margin)
         self.stuck = stuck_force_channel
 
     # ---- the driver's cycle ----------------------------------------------------------------------
@@ -90,13 +90,13 @@ class DirectExecutor:
         r, q_a = self._read()
         measurement = Measurement(q_a, r.leg_forces, r.pose, r.load_unit_positions, r.load_unit_forces)
         problem = self.monitor.check(measurement)
-        model = self.monitor.model_forces(measurement)
-        self.max_mismatch = max(self.max_mismatch, float(np.max(np.abs(np.array(model) - r.leg_forces))))
         if problem:
             self.rig.set_drives_enabled([False] * 5)
             raise ExperimentAborted(f"the driver would fault: {problem}")
         if self.steps % self.sample_steps:
             return False
+        model = self.monitor.model_forces(measurement)
+        self.max_mismatch = max(self.max_mismatch, float(np.max(np.abs(np.array(model) - r.leg_forces))))
         self.last = (self.rig.time, q_a, self.rig.actuator_velocities, r.pose,
                      np.concatenate([r.leg_forces, r.load_unit_forces]))
         return True
