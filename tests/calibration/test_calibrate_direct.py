@@ -118,3 +118,21 @@ def test_a_stuck_load_cell_stops_the_experiment():
     with pytest.raises(ExperimentAborted, match="load cells disagree"):
         run_experiment(executor, design_experiment(nominal, settings.experiment))
     assert np.max(np.abs(executor.rig.leg_forces)) < settings.experiment.stop_force   # stopped well before the limit
+
+
+def test_bad_input_is_refused_with_the_reason_before_anything_runs(moderate, tmp_path):
+    """Exit status 2 and one line naming the problem: a missing truth file, a nominal file that is
+    already calibrated (the driver would report corrected readings), a settings file with a bad field."""
+    _, calibrated, _ = moderate
+    bad_settings = tmp_path / "calibration.yaml"
+    bad_settings.write_text((REPO / "config/calibration.yaml").read_text().replace("sweep_speed: 0.025", "sweep_speed: -1"))
+    cases = [(["--truth", str(tmp_path / "none.yaml")], "none.yaml"),
+             (["--nominal", str(calibrated)], "already carries a calibration"),
+             (["--settings", str(bad_settings)], "experiment.sweep_speed")]
+    for extra, reason in cases:
+        proc = subprocess.run([executable("vsm_bringup", "calibrate"), "--executor", "direct", "--out",
+                               str(tmp_path / "out.yaml"), "--report", str(tmp_path / "rep"), *extra],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=120)
+        assert proc.returncode == 2, (extra, proc.stdout[-2000:])
+        assert reason in proc.stdout, (extra, proc.stdout[-2000:])
+        assert not (tmp_path / "out.yaml").exists()
