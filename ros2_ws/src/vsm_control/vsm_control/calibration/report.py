@@ -76,7 +76,7 @@ def parameter_rows(result: FitResult, truth_theta=None) -> list[dict]:
 
 def summary_text(result: FitResult, rows: list[dict], extra_lines=()) -> str:
     truth = rows and "truth" in rows[0]
-    head = f"{'parameter':13s} {'value':>11s} {'std':>9s} {'nominal':>11s} {'data':>5s}"
+    head = f"{'parameter':13s} {'value':>11s} {'std':>9s} {'prior':>11s} {'data':>5s}"
     if truth:
         head += f" {'truth':>11s} {'error':>9s} {'z':>6s}"
     lines = ["identified parameters (data: share of the information from the measurements; "
