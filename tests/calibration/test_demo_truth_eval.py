@@ -21,20 +21,18 @@ def evaluator():
     return truth_eval.TruthStiffness(TRUTH, params)
 
 
-def test_true_configuration_of_a_rig_state(evaluator, monkeypatch):
+def test_true_configuration_of_a_rig_state(evaluator):
+    """RigState carries the pose corrected by the rig file's calibration (the driver applies it):
+    the evaluation puts the raw reading back, then removes the truth's own sensor offset."""
     imp = evaluator.truth.imperfections
     raw_pose = np.array([0.1 + imp.angle_offset[0], -0.05 + imp.angle_offset[1]])
+    corrected = raw_pose - np.array(evaluator.params.calibration.angle_offset)
     counter = np.array([0.30, 0.301, 0.299])
-    pose, q_a = evaluator.configuration(raw_pose, counter, [False] * 5)
+    pose, q_a = evaluator.configuration(corrected, counter, [False] * 5)
     np.testing.assert_allclose(pose, [0.1, -0.05], atol=1e-15)
     np.testing.assert_allclose(q_a, counter - np.array(imp.encoder_offset[:3]), atol=1e-15)
-    _, q_a = evaluator.configuration(raw_pose, counter, [True, False, True, True, True])
+    _, q_a = evaluator.configuration(corrected, counter, [True, False, True, True, True])
     np.testing.assert_allclose(q_a, counter - [0.0, imp.encoder_offset[1], 0.0], atol=1e-15)
-    # a driver that corrects RigState with the rig file's calibration: the raw reading is put back first
-    monkeypatch.setattr(truth_eval, "DRIVER_CORRECTS_POSE", True)
-    corrected = raw_pose - np.array(evaluator.params.calibration.angle_offset)
-    pose, _ = evaluator.configuration(corrected, counter, [True] * 5)
-    np.testing.assert_allclose(pose, [0.1, -0.05], atol=1e-15)
 
 
 def test_row_is_the_truths_stiffness_at_that_configuration(evaluator):
@@ -43,7 +41,8 @@ def test_row_is_the_truths_stiffness_at_that_configuration(evaluator):
     q_f = np.array([0.002, -0.001, 0.0015])
     q_true = kinematics.leg_lengths(truth.params, pose_true) - q_f
     imp = truth.imperfections
-    rs = SimpleNamespace(pitch=pose_true[0] + imp.angle_offset[0], roll=pose_true[1] + imp.angle_offset[1],
+    cal = evaluator.params.calibration.angle_offset        # RigState's pose: corrected by the rig file
+    rs = SimpleNamespace(pitch=pose_true[0] + imp.angle_offset[0] - cal[0], roll=pose_true[1] + imp.angle_offset[1] - cal[1],
                          actuator_positions=q_true + np.array(imp.encoder_offset[:3]), homed=[False] * 5)
     k = stiffness(truth.params, pose_true, q_true).matrix
     row = evaluator.row(rs)

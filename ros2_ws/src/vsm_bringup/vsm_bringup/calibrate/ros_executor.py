@@ -14,6 +14,8 @@ Contract with the driver and the simulated rig (vsm_interfaces, vsm_control.topi
   LoadCommand (vsm/load_command)          MODE_TORQUE with zero torque = transparent, MODE_OFF = hold
   RigState (vsm/rig_state)                one sample per message (raw: the driver applies no calibration)
   vsm/home (std_srvs/Trigger)             homing, when RigState.homed is not all true after activate
+  vsm/tare_state (std_srvs/SetBool)       the driver's tare state: drives off, commands refused, the
+                                          spring-model cross-check suspended while the fixtures are set
   vsm/tare (vsm_interfaces/Tare)          the tare state's raw means and stds
   vsm_sim/set_fixture (vsm_interfaces/SetFixture)  simulated rig only: vent_springs, detach_load_unit,
                                           pin_ankle (the tare state); on the real rig the operator
@@ -34,7 +36,7 @@ import numpy as np
 import rclpy
 import yaml
 from rclpy.node import Node
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from vsm_control import topics
 from vsm_control.calibration.experiment import ExperimentAborted
@@ -55,6 +57,7 @@ FIXTURE_SETTLE = 0.5       # [s] after a fixture change (springs vent or refill,
 SET_FIXTURE = "vsm_sim/set_fixture"
 # who offers each service (for the MissingService message)
 PROVIDERS = {topics.HOME: "the driver (homing, commissioning work)", topics.TARE: "the driver (tare, commissioning work)",
+             topics.TARE_STATE: "the driver (tare state, commissioning work)",
              SET_FIXTURE: "the simulated rig `vsm_sim rig --ros` (fixtures, commissioning work)"}
 
 
@@ -78,6 +81,7 @@ class CalibrationNode(Node):
         self.create_subscription(RigState, topics.RIG_STATE, self._on_state, topics.MONITOR_QOS)
         self.home_client = self.create_client(Trigger, topics.HOME)
         self.tare_client = self.create_client(Tare, topics.TARE)
+        self.tare_state_client = self.create_client(SetBool, topics.TARE_STATE)
         self.fixture_client = self.create_client(SetFixture, SET_FIXTURE)
         self.spin = NodeSpinner(self)
 
@@ -177,20 +181,35 @@ class RosExecutor:
             if not sys.stdin.isatty():
                 raise ExperimentAborted(f"the tare state needs the operator ({what}): run on a terminal")
             input(f"[calibrate] {what}, then press Enter ")
-        self._flush()
+        # The drives are off in the tare state: let the fixture settle, nothing to check or command.
         deadline = time.monotonic() + FIXTURE_SETTLE
         while time.monotonic() < deadline:
-            for _ in self._states():
-                pass
+            self.node.spin(0.02)
+        self._flush()
+
+    def _tare_state(self, on: bool) -> None:
+        """Enter (drives quick-stopped and off) or leave the driver's tare state; leaving re-enables
+        the drives once the sensors agree with the spring model again."""
+        response = self.node.call(self.node.tare_state_client, SetBool.Request(data=bool(on)), SERVICE_TIMEOUT)
+        if not response.success:
+            raise ExperimentAborted(f"{topics.TARE_STATE} {'enter' if on else 'leave'} refused: {response.message}")
+        if not on:
+            wait_until(lambda: self.node.rig_state is not None and self.node.rig_state.enabled, SERVICE_TIMEOUT,
+                       lambda: self.node.spin(0.02), "the drives enabled after the tare state")
+        self._flush()
 
     def tare(self, samples: int) -> TareResult:
-        self._fixture(True)
+        self._tare_state(True)
         try:
-            req = Tare.Request()
-            req.samples, req.forces, req.angles = int(samples), True, True
-            response = self.node.call(self.node.tare_client, req, SERVICE_TIMEOUT + samples * 0.02)
+            self._fixture(True)
+            try:
+                req = Tare.Request()
+                req.samples, req.forces, req.angles = int(samples), True, True
+                response = self.node.call(self.node.tare_client, req, SERVICE_TIMEOUT + samples * 0.02)
+            finally:
+                self._fixture(False)
         finally:
-            self._fixture(False)
+            self._tare_state(False)
         if not response.success:
             raise ExperimentAborted(f"tare failed: {response.message}")
         return TareResult(force_offsets=list(response.force_offsets), force_std=list(response.force_std),
@@ -245,7 +264,7 @@ class RosExecutor:
 
 def _missing_services(node: CalibrationNode, simulated: bool, timeout: float) -> list[str]:
     """The services the run needs that are not offered within `timeout` [s]."""
-    needed = [node.home_client, node.tare_client] + ([node.fixture_client] if simulated else [])
+    needed = [node.home_client, node.tare_client, node.tare_state_client] + ([node.fixture_client] if simulated else [])
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not all(c.service_is_ready() for c in needed):
         node.spin(0.05)

@@ -1,10 +1,9 @@
 """The demo's truth evaluation (`./vsm demo --truth T`): the stiffness the simulated rig really has.
 
 At every sample, from the truth file (never read by the driver or the controller):
-  true pose  x = raw angle reading - truth angle offset, the raw reading being RigState's pose,
-             or, once the driver corrects RigState with the rig file's calibration (commissioning
-             work: "RigState corrected; an ideal/absent calibration = raw"), RigState's pose put back
-             through that calibration (DRIVER_CORRECTS_POSE);
+  true pose  x = raw angle reading - truth angle offset; the driver corrects RigState's pose with
+             the rig file's calibration (an ideal/absent calibration = raw), so the raw reading is
+             RigState's pose put back through that calibration;
   true q_a   RigState's actuator positions, minus the truth's encoder offset for a drive that does
              not report itself homed (RigState.homed: its counter still counts from power-up);
   true K     vsm_control.model.stiffness at (x, q_a) with the truth's parameters (eq. 3.18),
@@ -18,9 +17,6 @@ from vsm_control.model.params import VSMParams
 from vsm_control.model.stiffness import stiffness
 from vsm_sim.truth import load_truth
 
-# Flip to True when the driver applies params.calibration to RigState (the commissioning branch).
-DRIVER_CORRECTS_POSE = False
-
 
 class TruthStiffness:
     def __init__(self, truth_path, params: VSMParams):
@@ -31,9 +27,7 @@ class TruthStiffness:
 
     def configuration(self, pose, actuator_positions, homed) -> tuple[np.ndarray, np.ndarray]:
         """(true pose, true q_a) of a RigState's pose, actuator positions and homed flags."""
-        raw = np.asarray(pose, dtype=float)
-        if DRIVER_CORRECTS_POSE:
-            raw = self.params.calibration.sensor_pose(raw)
+        raw = self.params.calibration.sensor_pose(np.asarray(pose, dtype=float))
         homed = np.asarray(list(homed)[:3], dtype=bool) if len(homed) >= 3 else np.zeros(3, dtype=bool)
         q_a = np.asarray(actuator_positions, dtype=float) - np.where(homed, 0.0, self.encoder_offset)
         return raw - self.angle_offset, q_a
