@@ -4,11 +4,8 @@ simulated rig process (python-can-remote bridge on loopback, real DDS), the cont
   * The executor's motion and recording today (no homing or tare needed): on the ideal rig a held
     pose, one leg's sweep turned by its measured force, the recorded samples consistent with the
     rig file's model to the sensors' noise (the ideal rig is the model), the load cells balanced.
-  * The whole tool (`calibrate`, truth_moderate.yaml): the services it needs are looked up
-    independently first (the test's own rig and driver, vsm/home, vsm/tare, vsm_sim/set_fixture);
-    every one offered: the tool must calibrate and meet the accuracy statement; some missing (main
-    before the commissioning work lands): the tool must stop with exit status 3 naming exactly
-    those, before enabling anything.
+  * The whole tool (`calibrate`, truth_moderate.yaml): homing, the tare state with the simulated
+    fixtures, the identification; the rig file must meet the accuracy statement against the truth.
 Tolerances: sweep turn-around within 80 N of the stop force (extrapolated by stop_lead_time; a
 RigState every 12 ms, DDS latency, the drive's lag, ~3 kN/s force rate near the ends); sweep speed
 15 % (the driver steps v * period per cycle, the bridge's SYNC period follows the host's load, and
@@ -20,20 +17,16 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 
 from accuracy import check_truth_report
-from vsm_bringup.calibrate.ros_executor import SET_FIXTURE, CalibrationNode, ros_session
-from vsm_bringup.calibrate.tool import EXIT_MISSING_SERVICE
-from vsm_bringup.system import (LifecycleClient, executable, free_port, remote_rig_driver_process, rig_process,
-                                start_processes)
-from vsm_control import topics
+from support.cli import domain_for
+from vsm_bringup.calibrate.ros_executor import ros_session
+from vsm_bringup.system import executable
 from vsm_control.calibration.experiment import LoadCellGuard, stop_rule, design_experiment
 from vsm_control.calibration.measurement import MeasurementModel, segment_rates
 from vsm_control.calibration.parameters import TareResult, nominal_theta
@@ -49,7 +42,6 @@ STARTUP_TIMEOUT = 40.0     # [s]
 CLI_TIMEOUT = 900.0        # [s] the whole identification through ROS on a loaded host (~2-3 min idle)
 TURN_OVERSHOOT = 80.0      # [N]
 CONSISTENCY = 2.5          # [-] whitened rms
-NEEDED = (topics.HOME, topics.TARE, SET_FIXTURE)
 
 
 def _args(**kw):
@@ -97,47 +89,15 @@ def test_ros_executor_sweeps_and_records_the_rig(tmp_path):
           f"{settings.experiment.balance_tolerance} Nm + {settings.experiment.balance_relative:.0%} of the torques)")
 
 
-def _offered_services(tmp_path) -> set[str]:
-    """The services of NEEDED that the driver (configured) and the simulated rig (--ros) offer."""
-    port = free_port()
-    processes = [rig_process(tmp_path, port, ros=True), remote_rig_driver_process(tmp_path, port)]
-    rclpy.init()
-    node = CalibrationNode()
-    try:
-        start_processes(processes, STARTUP_TIMEOUT)
-        lifecycle = LifecycleClient(node, spin=node.spin)
-        lifecycle.wait_ready(STARTUP_TIMEOUT)
-        assert lifecycle.transition("configure")
-        clients = [node.home_client, node.tare_client, node.fixture_client]
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and not all(c.service_is_ready() for c in clients):
-            node.spin(0.05)
-        return {c.srv_name for c in clients if c.service_is_ready()}
-    finally:
-        for proc in reversed(processes):
-            proc.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
 def test_calibrate_through_the_driver(tmp_path):
-    offered = _offered_services(tmp_path / "probe")
-    missing = [name for name in NEEDED if name not in offered]
-    print(f"services offered: {sorted(offered)}; missing: {missing}")
+    """`./vsm calibrate --truth T`: homing, the tare state with the simulated fixtures, the
+    identification through the driver, the rig file written and accurate against the truth."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(int(env.get("ROS_DOMAIN_ID", "0")) % 100 + 130)    # the probe's nodes may linger
+    env["ROS_DOMAIN_ID"] = str(domain_for(5))           # a domain of its own (support.cli: 1..4 are taken)
     out, report = tmp_path / "calibrated.yaml", tmp_path / "report"
     proc = subprocess.run([executable("vsm_bringup", "calibrate"), "--truth", str(TRUTH_MODERATE), "--out", str(out),
                            "--report", str(report)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True, timeout=CLI_TIMEOUT)
     print(proc.stdout[-4000:])
-    if missing:
-        assert proc.returncode == EXIT_MISSING_SERVICE, proc.stdout[-3000:]
-        named = proc.stdout.split("not offered:")[1]
-        assert all(name in named for name in missing)
-        assert not any(f"{name} (" in named for name in NEEDED if name not in missing)
-        assert "drives enabled" not in (report / "logs" / "driver.log").read_text()   # nothing was enabled
-        assert not out.exists()
-        return
     assert proc.returncode == 0, proc.stdout[-3000:]
     check_truth_report(json.loads((report / "summary.json").read_text())["against_truth"])

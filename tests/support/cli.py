@@ -21,7 +21,8 @@ CLI_TIMEOUT = 60.0          # [s] one ros2 verb (discovery included)
 
 
 def domain_for(test_index: int) -> int:
-    """A ROS domain for the test_index-th CLI test of this pytest run: 120-229, derived from the
+    """A ROS domain for the test_index-th CLI test of this pytest run (1-3 the CLI tests, 4 the truth
+    demo, 5 the calibration through ROS): 120-229, derived from the
     run's own ROS_DOMAIN_ID (conftest), so parallel runs and the run's other tests stay apart."""
     base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     return 120 + (base % 11) * 10 + test_index % 10
