@@ -13,3 +13,7 @@
     load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step
     limit_margin: 0.9           # plan within 90 % of the 500 N / 10 bar limits; the driver enforces 100 %
     setpoint_max_age: 0.5       # [s] setpoints stamped longer ago (or this far in the future), or unstamped, are rejected
+    # Preload branch of weighted_fit / min_energy (two local minima, s < 0 and s > 0; controller/branch.py):
+    branch_preload_rate: 800.0          # [N/s] preload ramp of a switch (about 12 mm/s of actuator travel: below max_actuator_speed)
+    branch_switch_rel_advantage: 0.3    # switch only when the other branch is better by 30 % of our objective ...
+    branch_switch_abs_advantage: 1.0e-4 # ... and by at least this [objective units] (noise cannot toggle it)

@@ -31,3 +31,12 @@ float64[2] measured_pose             # [pitch, roll] from the last RigState [rad
 float64 solve_time                   # [s]
 uint32 iterations
 float64 residual                     # max equilibrium/kinematic residual of the solution [Nm or m]
+
+# Preload branch of the multi-minimum objectives (weighted_fit, min_energy; vsm_control/controller/branch.py):
+# a switch to the other branch is a rate-limited preload ramp, each step an equilibrium within the limits.
+int8 preload_branch                  # sign of the preload of the minimum followed (+1 / -1; 0: none yet)
+bool branch_transition               # True while the commanded preload ramps toward that minimum
+float64 branch_progress              # [0, 1] of the present transition (1: none)
+float64 preload_command              # internal preload commanded this step [N] (NaN: none)
+float64 preload_goal                 # preload of the minimum followed [N] (NaN: none)
+uint32 branch_switches               # branch switches started since the controller started

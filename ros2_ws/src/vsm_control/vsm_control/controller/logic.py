@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vsm_control.controller.branch import BranchConfig, BranchState, BranchTracker
 from vsm_control.model import kinematics, quasistatic
 from vsm_control.model.params import VSMParams
 
@@ -94,6 +95,8 @@ class ControllerConfig:
     # The controller plans within this fraction of the leg-force and chamber-pressure limits, so
     # that transients and sensor noise stay clear of the driver's hard limits.
     limit_margin: float = 0.9
+    # Preload branch of the multi-minimum objectives: hysteresis and transition ramp (branch.py).
+    branch: BranchConfig = BranchConfig()
 
 
 @dataclass
@@ -106,6 +109,7 @@ class StepResult:
     solution: object | None = None        # quasistatic InverseResult of this step
     external_torque: np.ndarray = field(default_factory=lambda: np.zeros(2))
     solve_time: float = 0.0
+    branch: BranchState | None = None     # the preload branch followed (branch.py)
 
 
 class StiffnessController:
@@ -129,6 +133,7 @@ class StiffnessController:
         self._last_step: float | None = None
         self._rig_was_ready = False
         self.last_rejection: tuple[int, str] | None = None
+        self.branch = BranchTracker(config.branch)
 
     # -- inputs ------------------------------------------------------------------------------
     def objective_of(self, setpoint: Setpoint) -> str:
@@ -263,16 +268,30 @@ class StiffnessController:
             return StepResult(self._command, _status_of(solution),
                               f"holding the last command: {solution.status}: {solution.reason}",
                               sp, solution, np.array(load), solve_time)
-        self._warm = solution
+        self._warm = solution  # the global solve (its minima seed the next one)
+        pose = self._ramp_pose
+        solution = self.branch.follow(solution, dt, lambda s: self.solve_preload(pose, load, s))
+        if not solution.success:
+            return StepResult(self._command, _status_of(solution),
+                              f"holding the last command: preload branch step: {solution.status}: {solution.reason}",
+                              sp, solution, np.array(load), solve_time, self.branch.state)
         target = np.asarray(solution.actuator_lengths, dtype=float)
         if self._command is None:
             self._command = target.copy()
         else:
             self._command = _toward(self._command, target, self.config.max_actuator_speed * dt)
-        return StepResult(self._command.copy(), STATUS_OK, "ok", sp, solution, np.array(load), solve_time)
+        return StepResult(self._command.copy(), STATUS_OK, "ok", sp, solution, np.array(load), solve_time,
+                          self.branch.state)
+
+    def solve_preload(self, pose, external_torque, preload: float):
+        """The configuration at `pose` and load with the internal preload s [N] given (a branch
+        transition's intermediate step), within the controller's limits."""
+        return quasistatic.solve_inverse(self.params, pose, external_torque, "preload", preload=preload,
+                                         limits=self.limits, report_range=False)
 
     def with_config(self, **changes) -> None:
         self.config = replace(self.config, **changes)
+        self.branch.config = self.config.branch
 
 
 def _toward(current: np.ndarray, target: np.ndarray, max_step: float) -> np.ndarray:

@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vsm_control import topics
+from vsm_control.controller.branch import BranchConfig, BranchState
 from vsm_control.controller.logic import (
     CONFIG_OBJECTIVES, MODE_COMPLIANT, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
@@ -37,6 +38,10 @@ from vsm_interfaces.srv import SolveInverse
 # flood is answered in turn instead of being dropped by a full history queue and left hanging.
 SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 STATUS_INVALID_SETPOINT = ControllerState.STATUS_INVALID_SETPOINT
+
+
+# ROS parameters of BranchConfig, in its field order
+BRANCH_PARAMS = ("branch_preload_rate", "branch_switch_rel_advantage", "branch_switch_abs_advantage")
 
 
 def _float_param(description: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
@@ -72,6 +77,15 @@ class ControllerNode(Node):
             "a StiffnessSetpoint stamped longer ago than this, or this far in the future, is rejected [s]",
             0.01, 10.0))
 
+        self.declare_parameter("branch_preload_rate", 800.0, _float_param(
+            "preload branch switch: ramp of the commanded internal preload [N/s] (each step an equilibrium)", 1.0, 1e5))
+        self.declare_parameter("branch_switch_rel_advantage", 0.3, _float_param(
+            "switch to the other preload branch only when the global minimum beats the present branch's "
+            "objective by this fraction of it [-]", 0.0, 10.0))
+        self.declare_parameter("branch_switch_abs_advantage", 1e-4, _float_param(
+            "floor of that advantage [objective units; weighted fit with 1/t^2 weights: squared relative errors]",
+            0.0, 1e6))
+
         config_path = self.get_parameter("rig_params").value or None
         self.params = load_params(config_path)
         weights = tuple(float(w) for w in self.get_parameter("stiffness_weights").value)
@@ -83,7 +97,7 @@ class ControllerNode(Node):
             rig_state_timeout=self.get_parameter("rig_state_timeout").value,
             load_filter_gain=self.get_parameter("load_filter_gain").value,
             limit_margin=self.get_parameter("limit_margin").value,
-            stiffness_weights=weights if any(weights) else None))
+            stiffness_weights=weights if any(weights) else None, branch=self._branch_config()))
         self._rejections = 0
         self._last_rejection = ""
 
@@ -137,8 +151,17 @@ class ControllerNode(Node):
             enabled=bool(msg.enabled), faulted=msg.bus_state == RigState.BUS_FAULT,
             fault_reason=msg.fault_reason))
 
+    def _branch_config(self, values=None) -> BranchConfig:
+        get = (values or {}).get
+        return BranchConfig(*(float(get(name, self.get_parameter(name).value)) for name in BRANCH_PARAMS))
+
     def _on_parameters(self, changed) -> SetParametersResult:
         values = {p.name: p.value for p in changed}
+        if any(name in values for name in BRANCH_PARAMS):
+            try:
+                self.logic.with_config(branch=self._branch_config(values))
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
         if "objective" in values and values["objective"] not in CONFIG_OBJECTIVES:
             return SetParametersResult(successful=False,
                                        reason=f"objective must be one of {list(CONFIG_OBJECTIVES)}")
@@ -178,9 +201,10 @@ class ControllerNode(Node):
             cmd.actuator_lengths = [float(v) for v in result.command]
             cmd.velocity_limit = float(self.logic.config.max_actuator_speed)
             self.command_pub.publish(cmd)
-        self._publish_state(result.status, result.status_text, result.setpoint, result.solution, result.external_torque, result.solve_time)
+        self._publish_state(result.status, result.status_text, result.setpoint, result.solution, result.external_torque,
+                            result.solve_time, result.branch)
 
-    def _state_message(self, status, text, sp, solution, external_torque, solve_time) -> ControllerState:
+    def _state_message(self, status, text, sp, solution, external_torque, solve_time, branch=None) -> ControllerState:
         msg = ControllerState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = int(status)
@@ -206,10 +230,11 @@ class ControllerNode(Node):
         rig = self.logic.rig
         msg.measured_pose = [float(rig.pose[0]), float(rig.pose[1])] if rig is not None else nan2
         msg.solve_time = float(solve_time)
+        _fill_branch(msg, branch if branch is not None else self.logic.branch.state)
         return msg
 
-    def _publish_state(self, status, text, sp, solution, external_torque, solve_time) -> None:
-        self.state_pub.publish(self._state_message(status, text, sp, solution, external_torque, solve_time))
+    def _publish_state(self, status, text, sp, solution, external_torque, solve_time, branch=None) -> None:
+        self.state_pub.publish(self._state_message(status, text, sp, solution, external_torque, solve_time, branch))
 
 
 def _rejection_text(status: int, reason: str) -> str:
@@ -219,6 +244,16 @@ def _rejection_text(status: int, reason: str) -> str:
         reason = reason.replace("; nearest admissible returned", "")
         return f"{reason}; nothing commanded for it"
     return reason
+
+
+def _fill_branch(msg: ControllerState, state: BranchState) -> None:
+    """The preload branch fields (controller/branch.py BranchState)."""
+    msg.preload_branch = int(state.branch)
+    msg.branch_transition = bool(state.transition)
+    msg.branch_progress = float(state.progress)
+    msg.preload_command = float(state.preload_command)
+    msg.preload_goal = float(state.preload_goal)
+    msg.branch_switches = int(state.switches)
 
 
 def _fill_solution(msg: ControllerState, solution) -> None:
