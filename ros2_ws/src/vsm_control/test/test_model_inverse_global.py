@@ -26,15 +26,19 @@ def _value(res, objective):
     return w[0] * (k[0, 0] - res.targets["pitch_stiffness"]) ** 2 + w[1] * (k[1, 1] - res.targets["roll_stiffness"]) ** 2
 
 
-def _brute_force(p, pose, f, objective, res, lim, n=501):
+def _brute_force(p, pose, f, objective, res, lim, n=501, argmin=False):
+    """Smallest objective value over n evenly spaced admissible preloads (each solved with the
+    'preload' objective); argmin=True: (value, preload of it [N], grid spacing [N])."""
     s_lo, s_hi = res.preload_range
-    best = np.inf
+    best, s_best = np.inf, np.nan
     for s in np.linspace(s_lo, s_hi, n):
         r = Q.solve_inverse(p, pose, f, "preload", preload=s, limits=lim, report_range=False)
         if objective == "weighted_fit":
             r = _with_targets(r, res)
-        best = min(best, _value(r, objective))
-    return best
+        v = _value(r, objective)
+        if v < best:
+            best, s_best = v, s
+    return (best, s_best, (s_hi - s_lo) / (n - 1)) if argmin else best
 
 
 def _with_targets(r, res):
@@ -63,14 +67,21 @@ def test_global_optimum_cold_and_warm_from_the_other_branch(objective):
     seed = 20260611 if objective == "weighted_fit" else 20260612
     print("seed", seed)
     checked = multi = 0
+    worst_dv, worst_ds, worst_warm = -np.inf, 0.0, 0.0  # objective above the brute-force minimum; preload distance in grid steps
     for p, pose, f, lim, targets in _random_problems(seed, 30):
         kw = targets if objective == "weighted_fit" else {}
         cold = Q.solve_inverse(p, pose, f, objective, limits=lim, **kw)
         if not cold.configuration_valid:
             continue
-        best = _brute_force(p, pose, f, objective, cold, lim)
+        best, s_best, step = _brute_force(p, pose, f, objective, cold, lim, argmin=True)
         tol = 1e-9 * max(1.0, abs(best))
         assert _value(cold, objective) <= best + tol, (pose, f, cold.preload, cold.preload_minima)
+        worst_dv = max(worst_dv, _value(cold, objective) - best)
+        values = sorted(v for _, v in cold.preload_minima)
+        if len(values) == 1 or values[1] - values[0] > 1e-6 * max(abs(values[0]), 1e-9):  # no near-tie
+            # the grid's best point lies in the global basin, within one grid step of its minimum
+            assert abs(cold.preload - s_best) <= 1.0001 * step, (pose, f, cold.preload, s_best, step)
+            worst_ds = max(worst_ds, abs(cold.preload - s_best) / step)
         assert min(v for _, v in cold.preload_minima) == pytest.approx(_value(cold, objective), rel=1e-6, abs=1e-12)
         # warm starts from every other local minimum, from the far end and from a result there
         others = [s for s, _ in cold.preload_minima if abs(s - cold.preload) > 1e-6]
@@ -80,8 +91,13 @@ def test_global_optimum_cold_and_warm_from_the_other_branch(objective):
         for warm in [*others, far, far_result]:
             res = Q.solve_inverse(p, pose, f, objective, limits=lim, warm_start=warm, **kw)
             assert res.preload == pytest.approx(cold.preload, abs=1e-6 * max(1.0, abs(cold.preload)))
+            worst_warm = max(worst_warm, abs(res.preload - cold.preload))
             assert _value(res, objective) <= best + tol
         checked += 1
+    print(f"{objective}: {checked} problems ({multi} with several minima), cold and warm from every other minimum "
+          f"and the far end: objective - brute-force minimum (501 preloads) <= {worst_dv:.3g}; "
+          f"preload within {worst_ds:.2f} grid steps (~{step:.2f} N) of the brute-force argmin; "
+          f"warm - cold preload <= {worst_warm:.3g} N")
     assert checked >= 20 and (objective == "min_energy" or multi >= 5), (checked, multi)
 
 
