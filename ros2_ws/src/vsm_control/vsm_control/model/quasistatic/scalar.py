@@ -355,22 +355,31 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
             found = _live_minimum(done, lo, hi, ftol)
             if found is not None:
                 return [found], len(done)
-        for x in (lo, hi):
-            if x not in done:
-                r = done[x] = fun(x)
-                if r[0] < best:
-                    best = r[0]
         if convex:
+            for x in (lo, hi):
+                if x not in done:
+                    done[x] = fun(x)
             break
-        if scale is None:
-            ulo, uhi = lo, hi
-            us = sorted(x for x in done if lo < x < hi)
-        else:
-            ulo, uhi = asinh((lo - center) * inv), asinh((hi - center) * inv)
-            us = sorted(asinh((x - center) * inv) for x in done if lo < x < hi)
+        to_u = (lambda x: x) if scale is None else (lambda x: asinh((x - center) * inv))
+        ulo, uhi = to_u(lo), to_u(hi)
         gap = max_gap * (uhi - ulo)
-        u0 = ulo
-        us.append(uhi)
+        # the ends of the live interval: a sample already within one grid gap outside an end
+        # anchors the grid there instead (every gap between samples over the live interval stays
+        # <= gap; outside it fun > best, the bound's guarantee), else the end is evaluated
+        anchors = []
+        for x, side in ((lo, -1.0), (hi, 1.0)):
+            outside = [y for y in done if (y - x) * side >= 0.0]
+            near = min(outside, key=lambda y: abs(y - x)) if outside else None
+            if near is not None and abs(to_u(near) - to_u(x)) <= gap:
+                anchors.append(to_u(near))
+                continue
+            r = done[x] = fun(x)
+            if r[0] < best:
+                best = r[0]
+            anchors.append(to_u(x))
+        us = sorted(to_u(x) for x in done if lo < x < hi)
+        u0 = anchors[0]
+        us.append(anchors[1])
         for u1 in us:
             k = int(math.ceil((u1 - u0) / gap - 1e-9))
             for j in range(1, k):
