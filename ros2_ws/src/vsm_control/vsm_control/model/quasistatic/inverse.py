@@ -248,15 +248,24 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
                             hi = c
         return lo, hi
 
-    minima = tuple(global_minimize(fun, s_lo, s_hi, (s_lo, s_hi, *seeds), scale=_preload_scale(prob.laws, prob.n),
-                                   bound=bound)[0])
+    # cold: the interval's ends seed the search (their tangents bound it); warm: the previous
+    # minima alone (their tangents bound it tighter, the ends are sampled only if still live)
+    minima = tuple(global_minimize(fun, s_lo, s_hi, tuple(seeds) or (s_lo, s_hi),
+                                   scale=_preload_scale(prob.laws, prob.n), bound=bound)[0])
     s = _global_choice(minima)
-    ends = [both for x, both in samples if x == s_lo or x == s_hi]
     unmet = []
     for (axis, name), t, w in zip(AXIS_NAMES, (t_b, t_g), (w0, w1)):
         if w == 0.0:
             continue
         tol = 1e3 * TARGET_RTOL * max(1.0, t)
+        # samples at or below and at or above t: K_vv is continuous, so t is reached in between
+        if any(both[axis][0] <= t + tol for _, both in samples) and \
+                any(both[axis][0] >= t - tol for _, both in samples):
+            continue
+        for x in (s_lo, s_hi):  # the rest of the rule needs the ends (max K_vv is at one of them)
+            if not any(y == x for y, _ in samples):
+                fun(x)
+        ends = [both for x, both in samples if x == s_lo or x == s_hi]
         if ends and t > max(e[axis][0] for e in ends) + tol:
             unmet.append(name)
             continue
@@ -265,7 +274,7 @@ def _weighted_fit(prob: PreloadFamily, targets: dict, s_lo: float, s_hi: float, 
         x, both = min(samples, key=lambda item: item[1][axis][0])
         if not target_reachable(prob, axis, t, x, s_lo, s_hi, tol, both[axis]):
             unmet.append(name)
-    if len(ends) != 2:  # degenerate interval: the general rule
+    if s_lo == s_hi:  # degenerate interval: the general rule
         unmet = fit_targets_unreachable(prob, ((t_b, w0), (t_g, w1)), s, s_lo, s_hi)
     if not unmet:
         return s, minima, None
