@@ -360,26 +360,38 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
                 if x not in done:
                     done[x] = fun(x)
             break
-        to_u = (lambda x: x) if scale is None else (lambda x: asinh((x - center) * inv))
-        ulo, uhi = to_u(lo), to_u(hi)
+        if scale is None:
+            ulo, uhi = lo, hi
+        else:
+            ulo, uhi = asinh((lo - center) * inv), asinh((hi - center) * inv)
         gap = max_gap * (uhi - ulo)
         # the ends of the live interval: a sample already within one grid gap outside an end
         # anchors the grid there instead (every gap between samples over the live interval stays
         # <= gap; outside it fun > best, the bound's guarantee), else the end is evaluated
-        anchors = []
-        for x, side in ((lo, -1.0), (hi, 1.0)):
-            outside = [y for y in done if (y - x) * side >= 0.0]
-            near = min(outside, key=lambda y: abs(y - x)) if outside else None
-            if near is not None and abs(to_u(near) - to_u(x)) <= gap:
-                anchors.append(to_u(near))
-                continue
-            r = done[x] = fun(x)
+        below, above = -math.inf, math.inf  # the nearest samples at or beyond lo and hi
+        for y in done:
+            if below < y <= lo:
+                below = y
+            elif hi <= y < above:
+                above = y
+        u0 = below if scale is None else asinh((below - center) * inv)
+        if not ulo - u0 <= gap:
+            r = done[lo] = fun(lo)
             if r[0] < best:
                 best = r[0]
-            anchors.append(to_u(x))
-        us = sorted(to_u(x) for x in done if lo < x < hi)
-        u0 = anchors[0]
-        us.append(anchors[1])
+            u0 = ulo
+        u_end = above if scale is None else asinh((above - center) * inv)
+        if not u_end - uhi <= gap:
+            if hi not in done:
+                r = done[hi] = fun(hi)
+                if r[0] < best:
+                    best = r[0]
+            u_end = uhi
+        if scale is None:
+            us = sorted(x for x in done if lo < x < hi)
+        else:
+            us = sorted(asinh((x - center) * inv) for x in done if lo < x < hi)
+        us.append(u_end)
         for u1 in us:
             k = int(math.ceil((u1 - u0) / gap - 1e-9))
             for j in range(1, k):
