@@ -64,16 +64,14 @@ class BranchTracker:
 
     def __init__(self, config: BranchConfig):
         self.config = config
-        self.reset()
+        # the first solve's global minimum is taken as it is; after that the branch is kept across
+        # faults and re-enables (the drives hold the actuators, hence the branch, meanwhile)
+        self._s_cmd: float | None = None     # preload commanded [N]
+        self._goal: float | None = None      # preload of the minimum followed [N]
+        self._start: float | None = None     # preload where the present transition started [N]
+        self.state = BranchState()
 
-    def reset(self) -> None:
-        """Forget the branch: the next solve's global minimum is taken as it is (start, re-enable)."""
-        self._s_cmd: float | None = None
-        self._goal: float | None = None
-        self._start: float | None = None
-        self.state = BranchState(switches=getattr(self, "state", BranchState()).switches)
-
-    def _followed(self, minima, global_s: float):
+    def _followed(self, minima):
         """The minimum (s, value) of the branch being followed: the one nearest the last goal with
         the same sign, None when that branch has no minimum now."""
         goal = self._goal
@@ -87,7 +85,7 @@ class BranchTracker:
         if self._goal is None:
             return global_s, False
         best = min(minima, key=lambda m: abs(m[0] - global_s))  # the global entry
-        mine = self._followed(minima, global_s)
+        mine = self._followed(minima)
         if mine is None:
             return global_s, True
         if mine[0] == best[0]:
