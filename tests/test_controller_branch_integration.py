@@ -8,13 +8,15 @@ legs carry makes the other one the global minimum by far, and the controller mus
 rate-limited preload ramp, each published step the equilibrium at its commanded preload.
 
 Tolerances: n·tau of the published solution equals preload_command to 1e-6 N (the 'preload' solve
-is exact to rounding); the ramp bound uses the messages' stamps with 25 ms slack for the timer's
-jitter per step (the controller limits by its own monotonic step time, the stamp is taken after
-its solves) and 2 % on the mean rate over the whole ramp."""
+is exact to rounding); the rate bound is checked over the whole ramp from the messages' stamps with 0.1 s slack on its
+duration (~1.8 s: the stamps are taken after solves whose duration varies with the host's load;
+the per-step bound is exact in test_controller_branch)."""
 import numpy as np
 import pytest
 import rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 from vsm_bringup.system import controller_process, wait_until
 from vsm_control import topics
@@ -28,8 +30,7 @@ TARGETS = (800.0, 900.0)   # [Nm/rad]
 LOAD = 3.0                 # [Nm] pitch load the legs carry: the other branch wins by ~90 % of Phi
 RATE = 800.0               # [N/s] branch_preload_rate of controller.yaml
 TIMEOUT = 60.0             # [s] generous deadline (the ramp takes ~1.8 s on an idle machine)
-STAMP_SLACK = 25e-3        # [s] per step: the stamp is taken after the solves, the controller's dt before
-MEAN_RTOL = 0.02           # mean rate over the ramp: the stamps' jitter averages out over ~1.8 s
+RAMP_SLACK = 0.1           # [s] on the ramp's duration from stamps (taken after solves of varying duration)
 
 
 def _stamp(msg) -> float:
@@ -92,15 +93,36 @@ def test_controller_node_switches_branch_as_a_rate_limited_ramp_of_equilibria(tm
             assert m.status == ControllerState.STATUS_OK, m.status_text
             # the commanded configuration is the equilibrium at the ramped preload
             assert float(np.dot(n, m.leg_forces)) == pytest.approx(m.preload_command, abs=1e-6)
-        steps = [(abs(b.preload_command - a.preload_command), _stamp(b) - _stamp(a)) for a, b in zip(states, states[1:])]
-        worst = max(ds - RATE * (dt + STAMP_SLACK) for ds, dt in steps)
-        print(f"largest preload step beyond the rate bound: {worst:.3f} N (<= 0 required)")
-        assert worst <= 0.0
-        mean = abs(ramp[-1].preload_command - states[0].preload_command) / (_stamp(ramp[-1]) - _stamp(states[0]))
-        print(f"mean preload rate over the ramp {mean:.1f} N/s (configured {RATE} N/s)")
-        assert mean <= RATE * (1.0 + MEAN_RTOL)
+        # the rate bound over the whole ramp (per step it is exact in the unit tests; here the
+        # stamps are taken after the solves, whose duration varies with the host's load)
+        ds = abs(ramp[-1].preload_command - states[0].preload_command)
+        dt = _stamp(ramp[-1]) - _stamp(states[0])
+        print(f"ramp: {ds:.1f} N in {dt:.3f} s of stamps (mean {ds / dt:.1f} N/s, configured {RATE} N/s)")
+        assert ds <= RATE * (dt + RAMP_SLACK)
         progress = [m.branch_progress for m in ramp]
         assert all(b >= a for a, b in zip(progress, progress[1:])) and 0.0 <= progress[0] and progress[-1] <= 1.0
+
+        # the parameters: described with units and ranges, a bad value refused, a new rate used
+        params_client = AsyncParameterClient(node, topics.CONTROLLER_NODE)
+        wait_until(params_client.services_are_ready, TIMEOUT, spin, "the controller's parameter services")
+
+        def call(future):
+            wait_until(future.done, TIMEOUT, spin, "a parameter service answer")
+            return future.result()
+        names = ["branch_preload_rate", "branch_switch_rel_advantage", "branch_switch_abs_advantage"]
+        for d in call(params_client.describe_parameters(names)).descriptors:
+            assert d.description and d.floating_point_range, d.name
+        assert not call(params_client.set_parameters([Parameter(names[0], value=-5.0)])).results[0].successful
+        assert call(params_client.set_parameters([Parameter(names[0], value=RATE / 2)])).results[0].successful
+        start = len(node.states)
+        node.torque = (-f[0], -f[1])  # back to the first branch, at half the rate
+        wait_until(lambda: settled(node.torque) and node.last.branch_switches == n0 + 2, TIMEOUT, spin,
+                   "the switch back")
+        back = [m for m in node.states[start:] if m.branch_transition and np.allclose(m.external_torque, node.torque)]
+        ds = abs(back[-1].preload_command - back[0].preload_command)
+        dt = _stamp(back[-1]) - _stamp(back[0])
+        print(f"switch back at {RATE / 2} N/s: {ds:.1f} N in {dt:.3f} s of stamps over {len(back)} states")
+        assert node.last.preload_branch == b0 and ds <= RATE / 2 * (dt + RAMP_SLACK) and dt > 1.0
     finally:
         proc.stop()
         node.destroy_node()
