@@ -8,9 +8,9 @@ legs carry makes the other one the global minimum by far, and the controller mus
 rate-limited preload ramp, each published step the equilibrium at its commanded preload.
 
 Tolerances: n·tau of the published solution equals preload_command to 1e-6 N (the 'preload' solve
-is exact to rounding); the rate bound is checked over the whole ramp from the messages' stamps with 0.1 s slack on its
-duration (~1.8 s: the stamps are taken after solves whose duration varies with the host's load;
-the per-step bound is exact in test_controller_branch)."""
+is exact to rounding); the rate bound is checked over the whole ramp from the messages' stamps
+with 0.1 s slack on its duration (~1.8 s; the stamps are taken after solves whose duration varies
+with the host's load; the per-step bound is exact in test_controller_branch)."""
 import numpy as np
 import pytest
 import rclpy
