@@ -55,6 +55,13 @@ DURATION_1K = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS_1KHZ", "5"))
 #: [Hz] RigState / joint_states publication rate of both runs (config/driver.yaml ros.rig_state_rate
 #: is 100 Hz; bench/results.json figures before it was set explicitly were taken at 50 Hz)
 RIG_STATE_RATE = float(os.environ.get("VSM_BENCH_DRIVER_RIG_STATE_RATE", "100"))
+#: devices in their own process (vsm_sim rig behind python-can-remote on 127.0.0.1): the cycle
+#: periods [s] tried, fastest first; the first whose scan window is complete to REMOTE_GOAL is measured
+REMOTE_PERIODS = tuple(float(v) for v in os.environ.get("VSM_BENCH_DRIVER_REMOTE_PERIODS",
+                                                        "0.002,0.0025,0.003,0.004").split(","))
+REMOTE_SCAN_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SCAN_SECONDS", "3"))
+REMOTE_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SECONDS", "10"))        # per trial
+REMOTE_GOAL = 0.999
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
 COMMAND_FREQUENCY = 0.5       # [Hz]
@@ -82,34 +89,49 @@ def _timer_baseline(cfg, period: float, seconds: float) -> float:
 
 HOST_PROBE_PROCESS = r"""
 import sys, time
+sys.path[:0] = sys.argv[3:]
+from vsm_control.canbus.config import load_bus_config
+from vsm_control.driver.timing import DeadlineWaiter, WakeMarginPolicy
 period, seconds = float(sys.argv[1]), float(sys.argv[2])
-late = []
+waiter = DeadlineWaiter(WakeMarginPolicy.from_bus_config(load_bus_config(), period))
+late, errs = [], []
+sleep = time.sleep
+def timed_sleep(dt):
+    start = time.monotonic()
+    sleep(dt)
+    if dt > 0:
+        late.append(time.monotonic() - start - dt)
+waiter.sleep = timed_sleep
 deadline = time.monotonic() + period
 end = deadline + seconds
 while deadline < end:
-    time.sleep(max(0.0, deadline - time.monotonic()))
-    late.append(time.monotonic() - deadline)
+    waiter.wait(deadline)
+    errs.append(abs(time.monotonic() - deadline))
+    waiter.after_sync()
     deadline += period
-late.sort()
-print(late[len(late) // 2] * 1e6, late[int(0.99 * (len(late) - 1))] * 1e6, late[-1] * 1e6, flush=True)
+late.sort(); errs.sort()
+q = lambda v, f: v[min(len(v) - 1, int(f * (len(v) - 1)))] * 1e6
+print(q(late, 0.5), q(late, 0.99), late[-1] * 1e6, q(errs, 0.99), flush=True)
 """
 
 
 def _start_host_probe(period: float, seconds: float):
-    """A separate process (no GIL shared with the driver) that sleeps to deadlines one period
-    apart for `seconds` and reports how late it woke: the host's own scheduling noise during the
-    same window (on this VM it ranges from tens of microseconds to milliseconds)."""
+    """A separate process (no GIL shared with the driver) running the driver's own deadline waiter
+    (same policy, no work) for `seconds`: how late its sleeps woke (the host's scheduling noise,
+    which on this VM ranges from tens of microseconds to milliseconds) and the p99 period error
+    of the waiter alone, during the same window as the cycle it is compared with."""
     import subprocess
 
-    return subprocess.Popen([sys.executable, "-c", HOST_PROBE_PROCESS, str(period), str(seconds)],
+    paths = [str(ROOT / "ros2_ws" / "src" / pkg) for pkg in ("vsm_control", "vsm_sim")]
+    return subprocess.Popen([sys.executable, "-c", HOST_PROBE_PROCESS, str(period), str(seconds), *paths],
                             stdout=subprocess.PIPE, text=True)
 
 
 def _host_probe_figures(proc, suffix: str) -> dict:
     out, _ = proc.communicate(timeout=60)
-    median, p99, worst = (float(v) for v in out.split())
+    median, p99, worst, waiter_p99 = (float(v) for v in out.split())
     return {f"host_wake_late_us_median{suffix}": median, f"host_wake_late_us_p99{suffix}": p99,
-            f"host_wake_late_us_max{suffix}": worst}
+            f"host_wake_late_us_max{suffix}": worst, f"waiter_baseline_p99_us{suffix}": waiter_p99}
 
 
 def _cpu_ticks() -> list[int]:
@@ -133,8 +155,12 @@ def _cpu_seconds() -> float:
 def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
     from vsm_control.driver.cycle_stats import timing_stats
 
-    stats = timing_stats(cycle.stop_recording())
+    stats = timing_stats(cycle.stop_recording(), cycle.period)
     return {
+        f"cycle_cpu_us_median{suffix}": stats["cycle_cpu_us_median"],
+        f"cycle_cpu_us_p99{suffix}": stats["cycle_cpu_us_p99"],
+        f"cycle_cpu_share_p99{suffix}": stats["cycle_cpu_share_p99"],
+        f"sched_policy{suffix}": cycle.thread_settings.policy if cycle.thread_settings else "",
         f"cycle_hz{suffix}": stats["cycles"] / seconds,
         f"complete_fraction{suffix}": stats["complete_fraction"],
         f"period_err_us_median{suffix}": stats["period_err_us_median"],
@@ -198,6 +224,11 @@ def _combine_trials(trials: list[dict]) -> dict:
     out = {}
     for key in trials[0]:
         values = [t[key] for t in trials]
+        if isinstance(values[0], str):           # e.g. sched_policy: what was in force
+            out[key] = values[0] if len(set(values)) == 1 else " / ".join(values)
+            if len(trials) > 1:
+                out[f"{key}_trials"] = values
+            continue
         out[key] = float(np.median(values))
         if len(trials) > 1:
             out[f"{key}_trials"] = [round(float(v), 6) for v in values]
@@ -241,6 +272,7 @@ def _run_500(cfg) -> dict:
             trial = _figures(node.cycle, seconds, cpu, "")
             trial["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
             trial.update(_host_probe_figures(probe, ""))
+            trial["period_err_p99_vs_host"] = trial["period_err_us_p99"] / trial["waiter_baseline_p99_us"]
             trials.append(trial)
         out = _combine_trials(trials)
         out["ros_side"] = 1
@@ -342,6 +374,7 @@ def _run_1khz(cfg) -> dict:
         out = _figures(cycle, seconds, cpu, "_1khz")
         out["cpu_steal_fraction_1khz"] = _steal_fraction(ticks0, _cpu_ticks())
         out.update(_host_probe_figures(probe, "_1khz"))
+        out["period_err_p99_vs_host_1khz"] = out["period_err_us_p99_1khz"] / out["waiter_baseline_p99_us_1khz"]
         out["ros_side_1khz"] = 1
         out["rig_state_msgs_received_1khz"] = _controller_messages(controller)
         out["driver_state_after_1khz"] = str(cycle.state)
@@ -357,6 +390,83 @@ def _run_1khz(cfg) -> dict:
         sim.stop()
         node.destroy_node()
         rclpy.shutdown()
+
+
+def _start_rig_process():
+    """`vsm_sim rig --serve 127.0.0.1:PORT` as its own process (as tests/driver/test_driver_remote_rig.py):
+    the simulated devices answer from that process, so they share no GIL with the driver."""
+    import socket
+    import subprocess
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "ros2_ws" / "src" / p) for p in ("vsm_control", "vsm_sim")]
+                                        + [env.get("PYTHONPATH", "")])
+    proc = subprocess.Popen([sys.executable, "-m", "vsm_sim.rig", "--serve", f"127.0.0.1:{port}"],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    line = proc.stdout.readline()
+    if not line.startswith("vsm_sim rig ready on remote"):
+        proc.kill()
+        raise RuntimeError(f"vsm_sim rig process did not start: {line!r}")
+    return proc, port
+
+
+def _remote_window(cycle, seconds: float) -> dict:
+    cycle.record_timing()
+    cpu0, t0 = _cpu_seconds(), time.monotonic()
+    cycle.wait_cycles(int(seconds / cycle.period), seconds * 3)
+    elapsed, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
+    fig = _figures(cycle, elapsed, cpu, "_remote")
+    fig["remote_cycle_hz"] = fig.pop("cycle_hz_remote")
+    return fig
+
+
+def _run_remote(cfg) -> dict:
+    """The driver cycle (no ROS side) against the devices in their own process over python-can-remote
+    on 127.0.0.1, at the highest rate of REMOTE_PERIODS whose scan window is REMOTE_GOAL complete
+    (the drives enabled and holding)."""
+    from vsm_control.driver.bringup import bring_down, bring_up
+    from vsm_control.driver.safety import load_safety_limits
+
+    limits = load_safety_limits()
+    proc, port = _start_rig_process()
+    scan = []
+    out: dict = {}
+    try:
+        for period in REMOTE_PERIODS:
+            remote = cfg.with_overrides(interface="remote", channel=f"ws://127.0.0.1:{port}/", cycle_period=period)
+            session = bring_up(remote, limits)
+            try:
+                session.cycle.wait_cycles(int(1.0 / period), 5.0)
+                probe = _remote_window(session.cycle, REMOTE_SCAN_SECONDS)
+                scan.append([period, round(probe["complete_fraction_remote"], 5)])
+                if probe["complete_fraction_remote"] < REMOTE_GOAL and period != REMOTE_PERIODS[-1]:
+                    continue
+                trials = []
+                for _ in range(TRIALS_500):
+                    host = _start_host_probe(period, REMOTE_SECONDS)
+                    trial = _remote_window(session.cycle, REMOTE_SECONDS)
+                    host_fig = _host_probe_figures(host, "_remote")
+                    trial["waiter_baseline_p99_us_remote"] = host_fig["waiter_baseline_p99_us_remote"]
+                    trial["host_wake_late_us_p99_remote"] = host_fig["host_wake_late_us_p99_remote"]
+                    trial["period_err_p99_vs_host_remote"] = (trial["period_err_us_p99_remote"]
+                                                              / host_fig["waiter_baseline_p99_us_remote"])
+                    trials.append(trial)
+                out = _combine_trials(trials)
+                out.pop("trials", None)
+                out["remote_cycle_period_s"] = period
+                out["driver_state_after_remote"] = str(session.cycle.state)
+                out["fault_reason_remote"] = session.cycle.fault_reason
+                break
+            finally:
+                bring_down(session)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    out["remote_scan_period_complete"] = scan
+    return out
 
 
 def run() -> dict:
@@ -380,6 +490,7 @@ def run() -> dict:
     out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
     out.update(_run_1khz(cfg))
     out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
+    out.update(_run_remote(cfg))
     return out
 
 

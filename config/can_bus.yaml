@@ -41,6 +41,7 @@ cycle:
   # without CAP_SYS_NICE) is logged with the reason and the thread runs without it.
   sched_fifo_priority: 0      # SCHED_FIFO priority 1..99 of the cycle thread; 0 = leave the default policy
   cpu_affinity: []            # CPUs the cycle thread is pinned to (e.g. [1]); empty = leave as inherited
+  mlockall: false             # lock the driver process's memory (MCL_CURRENT|MCL_FUTURE): no page faults in the cycle; needs memlock limits
   gil_switch_interval: 0.0005 # [s] sys.setswitchinterval while the cycle runs (default 5 ms delays the cycle thread)
   # Waiting for the SYNC deadline (vsm_control.driver.timing): sleep until `margin` before it, then
   # spin (releasing the GIL, except for the last `hold`). The margin follows the measured wake-up

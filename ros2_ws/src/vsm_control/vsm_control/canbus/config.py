@@ -192,6 +192,7 @@ class BusConfig:
     homing: HomingConfig
     source: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+    mlockall: bool = False                   # cycle.mlockall (vsm_control.driver.realtime)
 
     # ---- lookups --------------------------------------------------------------------------
     def by_role(self, role: str) -> tuple[DeviceConfig, ...]:
@@ -404,6 +405,12 @@ def _parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | Non
     def count(section, key, where):
         return section_integer(section, key, where, lo=1)
 
+    def _flag(section, key, where):
+        value = section.get(key, False)
+        if not isinstance(value, bool):
+            raise BusConfigError(f"{where}.{key} must be true or false, got {value!r}")
+        return value
+
     return BusConfig(
         interface=str(require(bus, "interface", "bus")),
         channel=str(require(bus, "channel", "bus")),
@@ -433,6 +440,7 @@ def _parse_bus_config(raw: Mapping[str, Any], base_dir: Path, source: Path | Non
         cpu_affinity=tuple(integer(c, "cycle.cpu_affinity", lo=0) for c in cyc.get("cpu_affinity") or ()),
         gil_switch_interval=positive(cyc, "gil_switch_interval", "cycle"),
         gc_freeze=bool(cyc.get("gc_freeze", False)),
+        mlockall=_flag(cyc, "mlockall", "cycle"),
         complete_window=count(cyc, "complete_window", "cycle"),
         error_frames_fault=count(cyc, "error_frames_fault", "cycle"),
         error_window=positive(cyc, "error_window", "cycle"),

@@ -33,15 +33,16 @@ import numpy as np
 
 from vsm_control.canbus import cia402
 from vsm_control.canbus.network import RigBus
-from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, to_counts
+from vsm_control.canbus.scaling import ScalingError
 
 from .commissioning import CommissioningSteps
 from .corrections import SensorCorrection
-from .cycle_stats import TimingSamples
+from .cycle_stats import CycleCpuWindow, TimingSamples
 from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fault
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
 from .ramps import ramp_load, ramp_vsm
-from .realtime import apply_cycle_thread_settings, restore
+from .rpdo_frames import RpdoFrame
+from .realtime import ThreadSettings, apply_cycle_thread_settings, restore
 from .safety import (CommandRejected, FeedbackMonitor, LoadTarget, Measurement, SafetyLimits,
                      validate_actuator_command, validate_load_command)
 from .snapshot import CycleSnapshot, DriveStatus
@@ -85,6 +86,8 @@ class DriverCycle(CommissioningSteps):
         self._vsm = self._ctl[:len(bus.vsm_drives)]
         self._load = self._ctl[len(bus.vsm_drives):]
         self._sensors = SensorChannels(bus.module, self.cfg.measuring_module)
+        self._rpdo_frames: list[RpdoFrame | None] = [None] * len(self._ctl)   # built on first use
+        self._device_health = [(d.name, d.node_id, d.heartbeat, d.emcy) for d in bus.devices]
         self._loss = TpdoLossCounter(bus.devices, self.cfg.feedback_missed_cycles)
         # commands
         self._goal: np.ndarray | None = None
@@ -105,6 +108,13 @@ class DriverCycle(CommissioningSteps):
         self.incomplete_cycles = 0
         #: raw timing samples for the benchmark, appended only while attached (record_timing)
         self.timing: TimingSamples | None = None
+        #: the cycle thread's CPU time per cycle over the last complete_window cycles (/diagnostics);
+        #: its statistics are refreshed at most at the diagnostics rate (sorting is not free)
+        self.cpu_window = CycleCpuWindow(self.cfg.complete_window)
+        self._cpu_stats = (math.nan, math.nan, math.nan)
+        self._cpu_stats_at = -math.inf
+        #: what the cycle thread got of cfg's real-time settings (driver.realtime), once it runs
+        self.thread_settings: ThreadSettings | None = None
         self._measurement: Measurement | None = None
         self._sensor_age = math.inf
         self._warnings: tuple[str, ...] = ()
@@ -319,7 +329,16 @@ class DriverCycle(CommissioningSteps):
                 error_frames_recent=self.bus.errors.recent(now), error_frames_total=self.bus.errors.total,
                 send_errors=self.bus.errors.send_errors,
                 bus_load=self.bus.load.load_fraction if self.bus.load else math.nan,
-                warnings=self._warnings, homed=tuple(self.referenced))
+                warnings=self._warnings, homed=tuple(self.referenced),
+                cycle_cpu=self._cycle_cpu(now),
+                sched_policy=self.thread_settings.policy if self.thread_settings else "")
+
+    def _cycle_cpu(self, now: float) -> tuple[float, float, float]:
+        """(median [us], p99 [us], p99 share of the period) of the cycle's CPU time, cached."""
+        if now - self._cpu_stats_at >= 1.0 / self.limits.diagnostics_rate:
+            self._cpu_stats = self.cpu_window.stats(self.period)
+            self._cpu_stats_at = now
+        return self._cpu_stats
 
     # ---- state helpers (lock held) ------------------------------------------------------------
     def _apply(self, event: Event) -> None:
@@ -428,14 +447,19 @@ class DriverCycle(CommissioningSteps):
 
     # ---- the thread ---------------------------------------------------------------------------
     def _run(self) -> None:
-        settings = apply_cycle_thread_settings(self.cfg, self.waiter.policy.run_switch_interval)
+        settings = self.thread_settings = apply_cycle_thread_settings(self.cfg, self.waiter.policy.run_switch_interval)
         clock = self.clock
+        thread_ns = time.thread_time_ns
         period = self.period
         waiter = self.waiter
+        cpu_window = self.cpu_window
         deadline = clock() + period
         try:
             while not self._stop.is_set():
                 waiter.wait(deadline)
+                # The cycle's own CPU time: from the deadline to the end of its work (the wait for the
+                # GIL and the spin of the waiter are not in it, so host noise does not hide it).
+                c0 = thread_ns()
                 t_sync = clock()
                 complete = self._loss.count(self._last_sync)
                 self._send_sync()
@@ -449,9 +473,11 @@ class DriverCycle(CommissioningSteps):
                     logger.exception("cycle failed")
                     with self._lock:
                         self._fault(f"driver cycle error: {type(exc).__name__}: {exc}")
+                cpu_ns = thread_ns() - c0
+                cpu_window.add(cpu_ns)
                 samples = self.timing
                 if samples is not None:
-                    samples.add(t_sync - deadline, complete, clock() - t0, waiter.margin)
+                    samples.add(t_sync - deadline, complete, clock() - t0, waiter.margin, cpu_ns * 1e-9)
                 deadline += period
                 late = clock() - deadline
                 if late > 0:
@@ -533,9 +559,10 @@ class DriverCycle(CommissioningSteps):
         return FeedbackView(
             bus_off=errors.bus_off_at is not None, receive_error=receive_error, send_error=errors.last_send_error,
             error_frames_recent=errors.recent(now), check_heartbeats=now > self._grace_until,
-            devices=tuple(DeviceHealth(d.name, d.node_id, d.heartbeat.age(now), d.emcy.active) for d in bus.devices),
-            drives=tuple(DriveHealth(c.drive.name, c.drive.node_id, c.state, c.statusword,
-                                     c.drive.heartbeat.boot_ups != c.boot_ups) for c in self._ctl),
+            devices=tuple([DeviceHealth(name, node_id, hb.age(now), emcy.active)
+                           for name, node_id, hb, emcy in self._device_health]),
+            drives=tuple([DriveHealth(c.drive.name, c.drive.node_id, c.state, c.statusword,
+                                      c.drive.heartbeat.boot_ups != c.boot_ups) for c in self._ctl]),
             stale_feedback=self._loss.stale(now), has_measurement=self._measurement is not None)
 
     def _detect_fault(self, now: float, cross_check: bool = True) -> str:
@@ -590,16 +617,23 @@ class DriverCycle(CommissioningSteps):
         self._warnings = tuple(warnings)
 
     def _transmit(self) -> None:
-        for c in self._ctl:
+        frames = self._rpdo_frames
+        send = self.bus.network.bus.send
+        for i, c in enumerate(self._ctl):
             d = c.drive
             if not math.isfinite(c.setpoint):
                 continue            # no feedback yet: nothing sensible to send
+            rpdo = frames[i]
+            if rpdo is None or rpdo.layout is not d.rpdo:      # the mapping of this configuration
+                rpdo = frames[i] = RpdoFrame(d.rpdo, d.position_scale, d.force_scale)
             try:
-                target = to_counts(c.setpoint, d.position_scale)
-                torque = to_counts(c.force_setpoint, d.force_scale, INT16_RANGE) if d.force_scale else 0
+                frame = rpdo.fill(c.controlword, c.setpoint, c.force_setpoint)
             except ScalingError as exc:
                 self._fault(f"{d.name}: target not representable: {exc}")
                 continue
-            self._send(d.rpdo.cob_id, d.encode_rpdo(c.controlword, target, torque))
+            try:
+                send(frame)
+            except Exception as exc:
+                self.bus.errors.note_send_error(exc)
             if d.mode_rpdo is not None and c.mode_shown != c.mode_wanted and self.cycles % MODE_RESEND_CYCLES == 1:
                 self._send(d.mode_rpdo.cob_id, d.encode_mode(c.mode_wanted))

@@ -46,7 +46,9 @@ def build_diagnostics(snap: CycleSnapshot, cfg: BusConfig, load: BusLoad | None,
             ("error_frames_recent", snap.error_frames_recent), ("error_frames_total", snap.error_frames_total),
             ("send_errors", snap.send_errors), ("holding", snap.holding),
             ("commands_rejected", rejected), ("last_rejected", last_rejected),
-            ("warnings", "; ".join(reasons))])
+            ("warnings", "; ".join(reasons)),
+            ("cycle_cpu_us_median", f"{snap.cycle_cpu[0]:.1f}"), ("cycle_cpu_us_p99", f"{snap.cycle_cpu[1]:.1f}"),
+            ("cycle_cpu_share_p99", f"{snap.cycle_cpu[2]:.3f}"), ("sched_policy", snap.sched_policy)])
     for d in snap.drives:
         hb_ok = d.heartbeat_age <= cfg.heartbeat_timeout
         emcy = snap.emcy.get(d.name, "")

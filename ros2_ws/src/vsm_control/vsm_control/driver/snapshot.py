@@ -53,3 +53,6 @@ class CycleSnapshot:
     bus_load: float
     warnings: tuple[str, ...] = ()
     homed: tuple[bool, ...] = ()          # per drive: its position is referenced (absolute, or homed)
+    #: the cycle thread's CPU time per cycle: (median [us], p99 [us], p99 / period) (driver.cycle_stats)
+    cycle_cpu: tuple[float, float, float] = (float("nan"),) * 3
+    sched_policy: str = ""                # the cycle thread's policy in force, e.g. "SCHED_FIFO 50"
