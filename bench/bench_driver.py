@@ -62,6 +62,9 @@ REMOTE_PERIODS = tuple(float(v) for v in os.environ.get("VSM_BENCH_DRIVER_REMOTE
 REMOTE_SCAN_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SCAN_SECONDS", "3"))
 REMOTE_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SECONDS", "10"))        # per trial
 REMOTE_GOAL = 0.999
+#: [s] SDO response timeout of the remote runs (configure and homing only, never in the cycle): the
+#: websocket bridge on this loaded 2-core VM sometimes needs more than can_bus.yaml's 0.3 s
+REMOTE_SDO_TIMEOUT = 1.0
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
 COMMAND_FREQUENCY = 0.5       # [Hz]
@@ -436,7 +439,8 @@ def _run_remote(cfg) -> dict:
     out: dict = {}
     try:
         for period in REMOTE_PERIODS:
-            remote = cfg.with_overrides(interface="remote", channel=f"ws://127.0.0.1:{port}/", cycle_period=period)
+            remote = cfg.with_overrides(interface="remote", channel=f"ws://127.0.0.1:{port}/", cycle_period=period,
+                                        sdo_timeout=REMOTE_SDO_TIMEOUT)
             session = bring_up(remote, limits)
             try:
                 session.cycle.wait_cycles(int(1.0 / period), 5.0)
