@@ -84,9 +84,12 @@ def _timer_baseline(cfg, period: float, seconds: float) -> float:
     end = deadline + seconds
     while deadline < end:
         waiter.wait(deadline)
-        errs.append(abs(time.monotonic() - deadline))
+        now = time.monotonic()
+        errs.append(abs(now - deadline))
         waiter.after_sync()
         deadline += period
+        if now > deadline:                # missed deadlines are skipped, as the cycle does
+            deadline += (int((now - deadline) // period) + 1) * period
     return float(np.percentile(np.array(errs) * 1e6, 99))
 
 
@@ -109,9 +112,12 @@ deadline = time.monotonic() + period
 end = deadline + seconds
 while deadline < end:
     waiter.wait(deadline)
-    errs.append(abs(time.monotonic() - deadline))
+    now = time.monotonic()
+    errs.append(abs(now - deadline))
     waiter.after_sync()
     deadline += period
+    if now > deadline:                    # missed deadlines are skipped, as the cycle does
+        deadline += (int((now - deadline) // period) + 1) * period
 late.sort(); errs.sort()
 q = lambda v, f: v[min(len(v) - 1, int(f * (len(v) - 1)))] * 1e6
 print(q(late, 0.5), q(late, 0.99), late[-1] * 1e6, q(errs, 0.99), flush=True)
