@@ -65,6 +65,9 @@ REMOTE_GOAL = 0.999
 #: [s] SDO response timeout of the remote runs (configure and homing only, never in the cycle): the
 #: websocket bridge on this loaded 2-core VM sometimes needs more than can_bus.yaml's 0.3 s
 REMOTE_SDO_TIMEOUT = 1.0
+#: JSON object of config/can_bus.yaml `cycle` keys for this run, e.g.
+#: '{"sched_fifo_priority": 50, "mlockall": true, "cpu_affinity": [1]}' (the real-time settings)
+CYCLE_OVERRIDES = os.environ.get("VSM_BENCH_DRIVER_CYCLE", "")
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
 COMMAND_FREQUENCY = 0.5       # [Hz]
@@ -245,6 +248,29 @@ def _combine_trials(trials: list[dict]) -> dict:
     return out
 
 
+def _bus_config_file() -> str | None:
+    """With VSM_BENCH_DRIVER_CYCLE: a copy of config/can_bus.yaml with those `cycle` keys (EDS paths
+    made absolute), for the bench's own cycles and the driver node's bus_config parameter."""
+    if not CYCLE_OVERRIDES:
+        return None
+    import json
+    import tempfile
+
+    import yaml
+
+    from vsm_control.canbus.config import default_config_path
+
+    source = default_config_path()
+    raw = yaml.safe_load(source.read_text())
+    raw["cycle"].update(json.loads(CYCLE_OVERRIDES))
+    for dev in raw["devices"]:
+        dev["eds"] = str((source.parent / dev["eds"]).resolve())
+    out = tempfile.NamedTemporaryFile("w", suffix=".yaml", prefix="bench_can_bus_", delete=False)
+    with out:
+        yaml.safe_dump(raw, out)
+    return out.name
+
+
 def _run_500(cfg) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -256,7 +282,8 @@ def _run_500(cfg) -> dict:
     sim = _start_sim(cfg.with_overrides(interface="virtual", channel=channel))
     rclpy.init()
     node = DriverNode(parameter_overrides=[Parameter("interface", value="virtual"), Parameter("channel", value=channel),
-                                           Parameter("rig_state_rate", value=RIG_STATE_RATE)])
+                                           Parameter("rig_state_rate", value=RIG_STATE_RATE),
+                                           Parameter("bus_config", value=str(cfg.source or ""))])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
@@ -480,7 +507,7 @@ def _run_remote(cfg) -> dict:
 
 
 def run() -> dict:
-    cfg = load_bus_config()
+    cfg = load_bus_config(_bus_config_file())
     load = compute_bus_load(cfg)
     load_1k = compute_bus_load(cfg, cycle_period=0.001)
     out = {
