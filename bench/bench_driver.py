@@ -27,6 +27,19 @@ Figures (flat keys, merged into bench/results.json as driver.<key>):
   host_wake_late_us_{median,p99,max} (the probe process), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
   the machine's CPU time during the run: this is a shared VM). Period error = |actual - ideal
   SYNC send time|.
+The driver's own cost (issue 14), each also per trial:
+  cycle_cpu_us_{median,p99}, cycle_cpu_share_p99   the cycle thread's CPU time per cycle
+      (time.thread_time_ns from the deadline to the end of its work: feedback decoding, checks,
+      state machine, RPDO encoding and the sends; waits for the GIL are not in it)
+  waiter_baseline_p99_us   p99 period error of the driver's deadline waiter with no work, run in
+      the probe process during the same window; period_err_p99_vs_host = period_err_us_p99 over it
+  sched_policy             the cycle thread's policy in force (e.g. SCHED_OTHER, SCHED_FIFO 50)
+  *_remote, remote_cycle_hz, complete_fraction_remote   the driver cycle (no ROS side, drives
+      enabled and holding) against `vsm_sim rig --serve` in its own process over python-can-remote
+      on 127.0.0.1, at the fastest of REMOTE_PERIODS whose scan window is REMOTE_GOAL complete
+      (remote_scan_period_complete lists [period, complete fraction] of the scan)
+VSM_BENCH_DRIVER_CYCLE (a JSON object of can_bus.yaml `cycle` keys) runs everything with other
+real-time settings, e.g. '{"sched_fifo_priority": 50, "mlockall": true, "cpu_affinity": [1]}'.
 """
 from __future__ import annotations
 
