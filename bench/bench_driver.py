@@ -535,12 +535,19 @@ def run() -> dict:
         "bus_load_fraction_1khz": load_1k.load_fraction,
         "timer_baseline_p99_us": _timer_baseline(cfg, cfg.cycle_period, 2.0),
     }
-    out.update(_run_500(cfg))
-    out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
-    out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
-    out.update(_run_1khz(cfg))
-    out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
-    out.update(_run_remote(cfg))
+    # A part that fails (e.g. the driver does not activate) is reported with its reason and the
+    # other parts still run.
+    for name, part in (("500hz", _run_500), ("1khz", _run_1khz), ("remote", _run_remote)):
+        if name == "1khz":
+            out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
+        try:
+            out.update(part(cfg))
+        except Exception as exc:  # noqa: BLE001 - the reason goes into the results
+            out[f"error_{name}"] = f"{type(exc).__name__}: {exc}"
+    if "cycle_hz" in out:
+        out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
+    if "cycle_hz_1khz" in out:
+        out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
     return out
 
 

@@ -76,3 +76,14 @@ def test_overrides_are_validated_too():
 def test_missing_file_is_a_clear_error(tmp_path: Path):
     with pytest.raises(BusConfigError, match="cannot read bus configuration"):
         load_bus_config(tmp_path / "nope.yaml")
+
+
+def test_cycle_mlockall_must_be_a_flag(raw):
+    raw = copy.deepcopy(raw)                                   # the fixture is shared by the module
+    assert _parse(raw).mlockall is False                       # config/can_bus.yaml: off
+    raw["cycle"]["mlockall"] = True
+    assert _parse(raw).mlockall is True
+    for bad in ("yes", 1, None):
+        raw["cycle"]["mlockall"] = bad
+        with pytest.raises(BusConfigError, match="cycle.mlockall must be true or false"):
+            _parse(raw)
