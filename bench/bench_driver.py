@@ -27,6 +27,19 @@ Figures (flat keys, merged into bench/results.json as driver.<key>):
   host_wake_late_us_{median,p99,max} (the probe process), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
   the machine's CPU time during the run: this is a shared VM). Period error = |actual - ideal
   SYNC send time|.
+The driver's own cost (issue 14), each also per trial:
+  cycle_cpu_us_{median,p99}, cycle_cpu_share_p99   the cycle thread's CPU time per cycle
+      (time.thread_time_ns from the deadline to the end of its work: feedback decoding, checks,
+      state machine, RPDO encoding and the sends; waits for the GIL are not in it)
+  waiter_baseline_p99_us   p99 period error of the driver's deadline waiter with no work, run in
+      the probe process during the same window; period_err_p99_vs_host = period_err_us_p99 over it
+  sched_policy             the cycle thread's policy in force (e.g. SCHED_OTHER, SCHED_FIFO 50)
+  *_remote, remote_cycle_hz, complete_fraction_remote   the driver cycle (no ROS side, drives
+      enabled and holding) against `vsm_sim rig --serve` in its own process over python-can-remote
+      on 127.0.0.1, at the fastest of REMOTE_PERIODS whose scan window is REMOTE_GOAL complete
+      (remote_scan_period_complete lists [period, complete fraction] of the scan)
+VSM_BENCH_DRIVER_CYCLE (a JSON object of can_bus.yaml `cycle` keys) runs everything with other
+real-time settings, e.g. '{"sched_fifo_priority": 50, "mlockall": true, "cpu_affinity": [1]}'.
 """
 from __future__ import annotations
 
@@ -55,6 +68,19 @@ DURATION_1K = float(os.environ.get("VSM_BENCH_DRIVER_SECONDS_1KHZ", "5"))
 #: [Hz] RigState / joint_states publication rate of both runs (config/driver.yaml ros.rig_state_rate
 #: is 100 Hz; bench/results.json figures before it was set explicitly were taken at 50 Hz)
 RIG_STATE_RATE = float(os.environ.get("VSM_BENCH_DRIVER_RIG_STATE_RATE", "100"))
+#: devices in their own process (vsm_sim rig behind python-can-remote on 127.0.0.1): the cycle
+#: periods [s] tried, fastest first; the first whose scan window is complete to REMOTE_GOAL is measured
+REMOTE_PERIODS = tuple(float(v) for v in os.environ.get("VSM_BENCH_DRIVER_REMOTE_PERIODS",
+                                                        "0.002,0.0025,0.003,0.004").split(","))
+REMOTE_SCAN_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SCAN_SECONDS", "3"))
+REMOTE_SECONDS = float(os.environ.get("VSM_BENCH_DRIVER_REMOTE_SECONDS", "10"))        # per trial
+REMOTE_GOAL = 0.999
+#: [s] SDO response timeout of the remote runs (configure and homing only, never in the cycle): the
+#: websocket bridge on this loaded 2-core VM sometimes needs more than can_bus.yaml's 0.3 s
+REMOTE_SDO_TIMEOUT = 1.0
+#: JSON object of config/can_bus.yaml `cycle` keys for this run, e.g.
+#: '{"sched_fifo_priority": 50, "mlockall": true, "cpu_affinity": [1]}' (the real-time settings)
+CYCLE_OVERRIDES = os.environ.get("VSM_BENCH_DRIVER_CYCLE", "")
 COMMAND_RATE = 100.0          # [Hz] the stand-in controller
 COMMAND_AMPLITUDE = 0.002     # [m]
 COMMAND_FREQUENCY = 0.5       # [Hz]
@@ -74,42 +100,63 @@ def _timer_baseline(cfg, period: float, seconds: float) -> float:
     end = deadline + seconds
     while deadline < end:
         waiter.wait(deadline)
-        errs.append(abs(time.monotonic() - deadline))
+        now = time.monotonic()
+        errs.append(abs(now - deadline))
         waiter.after_sync()
         deadline += period
+        if now > deadline:                # missed deadlines are skipped, as the cycle does
+            deadline += (int((now - deadline) // period) + 1) * period
     return float(np.percentile(np.array(errs) * 1e6, 99))
 
 
 HOST_PROBE_PROCESS = r"""
 import sys, time
+sys.path[:0] = sys.argv[3:]
+from vsm_control.canbus.config import load_bus_config
+from vsm_control.driver.timing import DeadlineWaiter, WakeMarginPolicy
 period, seconds = float(sys.argv[1]), float(sys.argv[2])
-late = []
+waiter = DeadlineWaiter(WakeMarginPolicy.from_bus_config(load_bus_config(), period))
+late, errs = [], []
+sleep = time.sleep
+def timed_sleep(dt):
+    start = time.monotonic()
+    sleep(dt)
+    if dt > 0:
+        late.append(time.monotonic() - start - dt)
+waiter.sleep = timed_sleep
 deadline = time.monotonic() + period
 end = deadline + seconds
 while deadline < end:
-    time.sleep(max(0.0, deadline - time.monotonic()))
-    late.append(time.monotonic() - deadline)
+    waiter.wait(deadline)
+    now = time.monotonic()
+    errs.append(abs(now - deadline))
+    waiter.after_sync()
     deadline += period
-late.sort()
-print(late[len(late) // 2] * 1e6, late[int(0.99 * (len(late) - 1))] * 1e6, late[-1] * 1e6, flush=True)
+    if now > deadline:                    # missed deadlines are skipped, as the cycle does
+        deadline += (int((now - deadline) // period) + 1) * period
+late.sort(); errs.sort()
+q = lambda v, f: v[min(len(v) - 1, int(f * (len(v) - 1)))] * 1e6
+print(q(late, 0.5), q(late, 0.99), late[-1] * 1e6, q(errs, 0.99), flush=True)
 """
 
 
 def _start_host_probe(period: float, seconds: float):
-    """A separate process (no GIL shared with the driver) that sleeps to deadlines one period
-    apart for `seconds` and reports how late it woke: the host's own scheduling noise during the
-    same window (on this VM it ranges from tens of microseconds to milliseconds)."""
+    """A separate process (no GIL shared with the driver) running the driver's own deadline waiter
+    (same policy, no work) for `seconds`: how late its sleeps woke (the host's scheduling noise,
+    which on this VM ranges from tens of microseconds to milliseconds) and the p99 period error
+    of the waiter alone, during the same window as the cycle it is compared with."""
     import subprocess
 
-    return subprocess.Popen([sys.executable, "-c", HOST_PROBE_PROCESS, str(period), str(seconds)],
+    paths = [str(ROOT / "ros2_ws" / "src" / pkg) for pkg in ("vsm_control", "vsm_sim")]
+    return subprocess.Popen([sys.executable, "-c", HOST_PROBE_PROCESS, str(period), str(seconds), *paths],
                             stdout=subprocess.PIPE, text=True)
 
 
 def _host_probe_figures(proc, suffix: str) -> dict:
     out, _ = proc.communicate(timeout=60)
-    median, p99, worst = (float(v) for v in out.split())
+    median, p99, worst, waiter_p99 = (float(v) for v in out.split())
     return {f"host_wake_late_us_median{suffix}": median, f"host_wake_late_us_p99{suffix}": p99,
-            f"host_wake_late_us_max{suffix}": worst}
+            f"host_wake_late_us_max{suffix}": worst, f"waiter_baseline_p99_us{suffix}": waiter_p99}
 
 
 def _cpu_ticks() -> list[int]:
@@ -133,8 +180,12 @@ def _cpu_seconds() -> float:
 def _figures(cycle, seconds: float, cpu: float, suffix: str) -> dict:
     from vsm_control.driver.cycle_stats import timing_stats
 
-    stats = timing_stats(cycle.stop_recording())
+    stats = timing_stats(cycle.stop_recording(), cycle.period)
     return {
+        f"cycle_cpu_us_median{suffix}": stats["cycle_cpu_us_median"],
+        f"cycle_cpu_us_p99{suffix}": stats["cycle_cpu_us_p99"],
+        f"cycle_cpu_share_p99{suffix}": stats["cycle_cpu_share_p99"],
+        f"sched_policy{suffix}": cycle.thread_settings.policy if cycle.thread_settings else "",
         f"cycle_hz{suffix}": stats["cycles"] / seconds,
         f"complete_fraction{suffix}": stats["complete_fraction"],
         f"period_err_us_median{suffix}": stats["period_err_us_median"],
@@ -198,11 +249,39 @@ def _combine_trials(trials: list[dict]) -> dict:
     out = {}
     for key in trials[0]:
         values = [t[key] for t in trials]
+        if isinstance(values[0], str):           # e.g. sched_policy: what was in force
+            out[key] = values[0] if len(set(values)) == 1 else " / ".join(values)
+            if len(trials) > 1:
+                out[f"{key}_trials"] = values
+            continue
         out[key] = float(np.median(values))
         if len(trials) > 1:
             out[f"{key}_trials"] = [round(float(v), 6) for v in values]
     out["trials"] = len(trials)
     return out
+
+
+def _bus_config_file() -> str | None:
+    """With VSM_BENCH_DRIVER_CYCLE: a copy of config/can_bus.yaml with those `cycle` keys (EDS paths
+    made absolute), for the bench's own cycles and the driver node's bus_config parameter."""
+    if not CYCLE_OVERRIDES:
+        return None
+    import json
+    import tempfile
+
+    import yaml
+
+    from vsm_control.canbus.config import default_config_path
+
+    source = default_config_path()
+    raw = yaml.safe_load(source.read_text())
+    raw["cycle"].update(json.loads(CYCLE_OVERRIDES))
+    for dev in raw["devices"]:
+        dev["eds"] = str((source.parent / dev["eds"]).resolve())
+    out = tempfile.NamedTemporaryFile("w", suffix=".yaml", prefix="bench_can_bus_", delete=False)
+    with out:
+        yaml.safe_dump(raw, out)
+    return out.name
 
 
 def _run_500(cfg) -> dict:
@@ -216,7 +295,8 @@ def _run_500(cfg) -> dict:
     sim = _start_sim(cfg.with_overrides(interface="virtual", channel=channel))
     rclpy.init()
     node = DriverNode(parameter_overrides=[Parameter("interface", value="virtual"), Parameter("channel", value=channel),
-                                           Parameter("rig_state_rate", value=RIG_STATE_RATE)])
+                                           Parameter("rig_state_rate", value=RIG_STATE_RATE),
+                                           Parameter("bus_config", value=str(cfg.source or ""))])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
@@ -241,6 +321,7 @@ def _run_500(cfg) -> dict:
             trial = _figures(node.cycle, seconds, cpu, "")
             trial["cpu_steal_fraction"] = _steal_fraction(ticks0, _cpu_ticks())
             trial.update(_host_probe_figures(probe, ""))
+            trial["period_err_p99_vs_host"] = trial["period_err_us_p99"] / trial["waiter_baseline_p99_us"]
             trials.append(trial)
         out = _combine_trials(trials)
         out["ros_side"] = 1
@@ -342,6 +423,7 @@ def _run_1khz(cfg) -> dict:
         out = _figures(cycle, seconds, cpu, "_1khz")
         out["cpu_steal_fraction_1khz"] = _steal_fraction(ticks0, _cpu_ticks())
         out.update(_host_probe_figures(probe, "_1khz"))
+        out["period_err_p99_vs_host_1khz"] = out["period_err_us_p99_1khz"] / out["waiter_baseline_p99_us_1khz"]
         out["ros_side_1khz"] = 1
         out["rig_state_msgs_received_1khz"] = _controller_messages(controller)
         out["driver_state_after_1khz"] = str(cycle.state)
@@ -359,8 +441,86 @@ def _run_1khz(cfg) -> dict:
         rclpy.shutdown()
 
 
+def _start_rig_process():
+    """`vsm_sim rig --serve 127.0.0.1:PORT` as its own process (as tests/driver/test_driver_remote_rig.py):
+    the simulated devices answer from that process, so they share no GIL with the driver."""
+    import socket
+    import subprocess
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "ros2_ws" / "src" / p) for p in ("vsm_control", "vsm_sim")]
+                                        + [env.get("PYTHONPATH", "")])
+    proc = subprocess.Popen([sys.executable, "-m", "vsm_sim.rig", "--serve", f"127.0.0.1:{port}"],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    line = proc.stdout.readline()
+    if not line.startswith("vsm_sim rig ready on remote"):
+        proc.kill()
+        raise RuntimeError(f"vsm_sim rig process did not start: {line!r}")
+    return proc, port
+
+
+def _remote_window(cycle, seconds: float) -> dict:
+    cycle.record_timing()
+    cpu0, t0 = _cpu_seconds(), time.monotonic()
+    cycle.wait_cycles(int(seconds / cycle.period), seconds * 3)
+    elapsed, cpu = time.monotonic() - t0, _cpu_seconds() - cpu0
+    fig = _figures(cycle, elapsed, cpu, "_remote")
+    fig["remote_cycle_hz"] = fig.pop("cycle_hz_remote")
+    return fig
+
+
+def _run_remote(cfg) -> dict:
+    """The driver cycle (no ROS side) against the devices in their own process over python-can-remote
+    on 127.0.0.1, at the highest rate of REMOTE_PERIODS whose scan window is REMOTE_GOAL complete
+    (the drives enabled and holding)."""
+    from vsm_control.driver.bringup import bring_down, bring_up
+    from vsm_control.driver.safety import load_safety_limits
+
+    limits = load_safety_limits()
+    proc, port = _start_rig_process()
+    scan = []
+    out: dict = {}
+    try:
+        for period in REMOTE_PERIODS:
+            remote = cfg.with_overrides(interface="remote", channel=f"ws://127.0.0.1:{port}/", cycle_period=period,
+                                        sdo_timeout=REMOTE_SDO_TIMEOUT)
+            session = bring_up(remote, limits)
+            try:
+                session.cycle.wait_cycles(int(1.0 / period), 5.0)
+                probe = _remote_window(session.cycle, REMOTE_SCAN_SECONDS)
+                scan.append([period, round(probe["complete_fraction_remote"], 5)])
+                if probe["complete_fraction_remote"] < REMOTE_GOAL and period != REMOTE_PERIODS[-1]:
+                    continue
+                trials = []
+                for _ in range(TRIALS_500):
+                    host = _start_host_probe(period, REMOTE_SECONDS)
+                    trial = _remote_window(session.cycle, REMOTE_SECONDS)
+                    host_fig = _host_probe_figures(host, "_remote")
+                    trial["waiter_baseline_p99_us_remote"] = host_fig["waiter_baseline_p99_us_remote"]
+                    trial["host_wake_late_us_p99_remote"] = host_fig["host_wake_late_us_p99_remote"]
+                    trial["period_err_p99_vs_host_remote"] = (trial["period_err_us_p99_remote"]
+                                                              / host_fig["waiter_baseline_p99_us_remote"])
+                    trials.append(trial)
+                out = _combine_trials(trials)
+                out.pop("trials", None)
+                out["remote_cycle_period_s"] = period
+                out["driver_state_after_remote"] = str(session.cycle.state)
+                out["fault_reason_remote"] = session.cycle.fault_reason
+                break
+            finally:
+                bring_down(session)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    out["remote_scan_period_complete"] = scan
+    return out
+
+
 def run() -> dict:
-    cfg = load_bus_config()
+    cfg = load_bus_config(_bus_config_file())
     load = compute_bus_load(cfg)
     load_1k = compute_bus_load(cfg, cycle_period=0.001)
     out = {
@@ -375,11 +535,19 @@ def run() -> dict:
         "bus_load_fraction_1khz": load_1k.load_fraction,
         "timer_baseline_p99_us": _timer_baseline(cfg, cfg.cycle_period, 2.0),
     }
-    out.update(_run_500(cfg))
-    out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
-    out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
-    out.update(_run_1khz(cfg))
-    out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
+    # A part that fails (e.g. the driver does not activate) is reported with its reason and the
+    # other parts still run.
+    for name, part in (("500hz", _run_500), ("1khz", _run_1khz), ("remote", _run_remote)):
+        if name == "1khz":
+            out["timer_baseline_p99_us_1khz"] = _timer_baseline(cfg, 0.001, 2.0)
+        try:
+            out.update(part(cfg))
+        except Exception as exc:  # noqa: BLE001 - the reason goes into the results
+            out[f"error_{name}"] = f"{type(exc).__name__}: {exc}"
+    if "cycle_hz" in out:
+        out["rate_vs_bus_limit"] = out["cycle_hz"] / load.max_cycle_rate
+    if "cycle_hz_1khz" in out:
+        out["rate_vs_bus_limit_1khz"] = out["cycle_hz_1khz"] / load.max_cycle_rate
     return out
 
 
