@@ -25,7 +25,8 @@ heartbeat:
   first_heartbeat_timeout: 2.0  # [s] configure waits this long for each node's first heartbeat
 
 sdo:
-  response_timeout: 0.3       # [s] per SDO request (configure / recover only, never in the cycle)
+  response_timeout: 1.0       # [s] per SDO request (configure, homing, recover; never in the cycle). A drive answers
+                              # in ms; 1 s leaves room for the simulated rig behind the loopback bridge on a loaded host
 
 cycle:
   # A device whose cyclic TPDO is missing after this many consecutive SYNCs is lost: fault. Counted in
