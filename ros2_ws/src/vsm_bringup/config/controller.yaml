@@ -13,3 +13,21 @@
     load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step
     limit_margin: 0.9           # plan within 90 % of the 500 N / 10 bar limits; the driver enforces 100 %
     setpoint_max_age: 0.5       # [s] setpoints stamped longer ago (or this far in the future), or unstamped, are rejected
+    # Force-based loop (thesis 5; vsm_control/controller/force_loop.py): closes on RigState's leg forces
+    # and pose. Preload: dc/dt = k_s (s* - n.tau_meas), rate- and magnitude-limited; pose (hold-pose mode):
+    # do/dt = k_x (x_sp - x_meas). Never pushes a leg measured within limit_band of its force bound.
+    force_loop: false
+    force_loop_preload_gain: 2.0          # k_s [1/s]
+    force_loop_preload_rate_limit: 200.0  # [N/s]
+    force_loop_preload_max: 600.0         # [N] (the truth rigs need up to ~500 N: soft springs, dead volume)
+    force_loop_pose_gain: 1.0             # k_x [1/s]
+    force_loop_pose_rate_limit: 0.02      # [rad/s] per axis
+    force_loop_pose_max: 0.03             # [rad] per axis
+    force_loop_limit_band: 10.0           # [N]
+    force_loop_settle_tolerance: 2.0e-4   # [m] integrate only with the drives this close to the command
+    # Live stiffness estimate (vsm_control/estimation.py) on vsm/stiffness_estimate.
+    stiffness_estimate_rate: 10.0                 # [Hz]
+    stiffness_estimate_forgetting: 0.999          # RLS forgetting per RigState sample
+    stiffness_estimate_actuator_tolerance: 5.0e-5 # [m] a larger actuator motion starts a new estimate
+    stiffness_estimate_min_excitation: 5.0e-4     # [rad] rms pose excursion for a valid estimate
+    stiffness_estimate_min_samples: 100

@@ -31,3 +31,12 @@ float64[2] measured_pose             # [pitch, roll] from the last RigState [rad
 float64 solve_time                   # [s]
 uint32 iterations
 float64 residual                     # max equilibrium/kinematic residual of the solution [Nm or m]
+# Force-based loop (thesis 5; vsm_control/controller/force_loop.py): preload along the kernel
+# direction n of the solution and, in hold-pose mode, the pose, integrated from RigState.
+bool force_loop_enabled              # parameter force_loop
+float64 preload_target               # s* of the solution [N] (NaN with the loop off)
+float64 preload_measured             # n . tau_measured [N] (NaN with the loop off)
+float64 preload_correction           # c added along n to the solution's leg forces [N]
+float64[2] pose_error                # setpoint - measured pose [rad] (NaN with the loop off)
+float64[2] pose_correction           # offset added to the solved pose (hold-pose mode) [rad]
+bool force_loop_saturated            # a clamp or a limit guard held the loop this step

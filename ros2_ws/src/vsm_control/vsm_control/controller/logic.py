@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vsm_control.controller.force_loop import ForceLoop, ForceLoopConfig
 from vsm_control.model import kinematics, quasistatic
 from vsm_control.model.params import VSMParams
 
@@ -94,6 +95,7 @@ class ControllerConfig:
     # The controller plans within this fraction of the leg-force and chamber-pressure limits, so
     # that transients and sensor noise stay clear of the driver's hard limits.
     limit_margin: float = 0.9
+    force_loop: ForceLoopConfig = field(default_factory=ForceLoopConfig)  # thesis 5, controller/force_loop.py
 
 
 @dataclass
@@ -129,6 +131,8 @@ class StiffnessController:
         self._last_step: float | None = None
         self._rig_was_ready = False
         self.last_rejection: tuple[int, str] | None = None
+        self.force_loop = ForceLoop(params, config.force_loop, self.limits)
+        self._loop_target: np.ndarray | None = None
 
     # -- inputs ------------------------------------------------------------------------------
     def objective_of(self, setpoint: Setpoint) -> str:
@@ -236,6 +240,7 @@ class StiffnessController:
             # (Re-)enabled: continue from where the rig is, never from a stale command.
             self._command = self.rig.actuator_positions.copy()
             self._ramp_pose = self.rig.pose.copy()
+            self.force_loop.reset()
         self._rig_was_ready = rig_ready
         if sp is None:
             return StepResult(None, STATUS_IDLE, "no valid setpoint yet", None)
@@ -256,8 +261,10 @@ class StiffnessController:
             target_pose = sp.pose
         self._ramp_pose = _toward(self._ramp_pose if self._ramp_pose is not None else target_pose,
                                   target_pose, self.config.max_pose_rate * dt)
+        hold = sp.mode == MODE_HOLD_POSE
+        solve_pose = self.force_loop.solve_pose(self._ramp_pose, target_pose, self.params.limits, hold)
         t0 = time.perf_counter()
-        solution = self.solve(self._ramp_pose, load, sp, warm_start=self._reference())
+        solution = self.solve(solve_pose, load, sp, warm_start=self._reference())
         solve_time = time.perf_counter() - t0
         if not solution.success:
             return StepResult(self._command, _status_of(solution),
@@ -265,6 +272,12 @@ class StiffnessController:
                               sp, solution, np.array(load), solve_time)
         self._warm = solution
         target = np.asarray(solution.actuator_lengths, dtype=float)
+        if rig_fresh and self.rig.enabled:
+            # Force-based loop (thesis 5): integrates only once ramp, command and drives have arrived.
+            settled = self.force_loop.settled(self._ramp_pose, target_pose, self._command, self._loop_target,
+                                              self.rig.actuator_positions)
+            target = self.force_loop.step(dt, solution, self.rig, target_pose, self.params.limits, hold, settled)
+            self._loop_target = target
         if self._command is None:
             self._command = target.copy()
         else:
@@ -273,6 +286,8 @@ class StiffnessController:
 
     def with_config(self, **changes) -> None:
         self.config = replace(self.config, **changes)
+        if "force_loop" in changes:
+            self.force_loop.set_config(self.config.force_loop)
 
 
 def _toward(current: np.ndarray, target: np.ndarray, max_step: float) -> np.ndarray:

@@ -5,6 +5,7 @@ Topics (relative names, so a namespace or remapping moves them):
   sub  vsm/rig_state           vsm_interfaces/RigState            (from the driver)
   pub  vsm/actuator_command    vsm_interfaces/ActuatorCommand     (to the driver)
   pub  vsm/controller_state    vsm_interfaces/ControllerState
+  pub  vsm/stiffness_estimate  vsm_interfaces/StiffnessEstimate   (live K identified on the rig)
   srv  vsm/solve_inverse       vsm_interfaces/SolveInverse        (solves, commands nothing)
 Setpoints come only on the topic (stamped: vsm_control.stamps' rule). Parameters configure how the
 controller works (objective, rates, margins; `ros2 param describe` gives units and ranges), never
@@ -24,6 +25,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vsm_control import topics
+from vsm_control.controller import force_params
+from vsm_control.controller.estimate_publisher import StiffnessEstimatePublisher
 from vsm_control.controller.logic import (
     CONFIG_OBJECTIVES, MODE_COMPLIANT, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
@@ -71,6 +74,7 @@ class ControllerNode(Node):
         self.declare_parameter("setpoint_max_age", 0.5, _float_param(
             "a StiffnessSetpoint stamped longer ago than this, or this far in the future, is rejected [s]",
             0.01, 10.0))
+        force_params.declare(self)
 
         config_path = self.get_parameter("rig_params").value or None
         self.params = load_params(config_path)
@@ -83,7 +87,10 @@ class ControllerNode(Node):
             rig_state_timeout=self.get_parameter("rig_state_timeout").value,
             load_filter_gain=self.get_parameter("load_filter_gain").value,
             limit_margin=self.get_parameter("limit_margin").value,
-            stiffness_weights=weights if any(weights) else None))
+            stiffness_weights=weights if any(weights) else None,
+            force_loop=force_params.loop_config(self)))
+        self.estimate = StiffnessEstimatePublisher(self, self.params, force_params.estimator_config(self),
+                                                   self.get_parameter("stiffness_estimate_rate").value)
         self._rejections = 0
         self._last_rejection = ""
 
@@ -136,17 +143,27 @@ class ControllerNode(Node):
             actuator_positions=np.array(msg.actuator_positions, dtype=float),
             enabled=bool(msg.enabled), faulted=msg.bus_state == RigState.BUS_FAULT,
             fault_reason=msg.fault_reason))
+        self.estimate.add((msg.pitch, msg.roll), msg.leg_forces, msg.actuator_positions)
 
     def _on_parameters(self, changed) -> SetParametersResult:
         values = {p.name: p.value for p in changed}
         if "objective" in values and values["objective"] not in CONFIG_OBJECTIVES:
             return SetParametersResult(successful=False,
                                        reason=f"objective must be one of {list(CONFIG_OBJECTIVES)}")
+        try:
+            loop = force_params.changed_loop_config(self.logic.config.force_loop, values)
+            estimator = force_params.changed_estimator_config(self.estimate.estimator.config, values)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         for name in ("max_pose_rate", "max_actuator_speed", "rig_state_timeout", "load_filter_gain"):
             if name in values:
                 self.logic.with_config(**{name: float(values[name])})
         if "objective" in values:
             self.logic.with_config(objective=values["objective"])
+        if loop is not None:
+            self.logic.with_config(force_loop=loop)
+        if estimator is not None:
+            self.estimate.set_config(estimator)
         return SetParametersResult(successful=True)
 
     def _on_solve(self, request: SolveInverse.Request, response: SolveInverse.Response):
@@ -206,6 +223,7 @@ class ControllerNode(Node):
         rig = self.logic.rig
         msg.measured_pose = [float(rig.pose[0]), float(rig.pose[1])] if rig is not None else nan2
         msg.solve_time = float(solve_time)
+        _fill_force_loop(msg, self.logic.force_loop.state)
         return msg
 
     def _publish_state(self, status, text, sp, solution, external_torque, solve_time) -> None:
@@ -236,6 +254,16 @@ def _fill_solution(msg: ControllerState, solution) -> None:
     msg.reachable_roll_stiffness = floats(reachable.get("roll_stiffness"), 2)
     msg.iterations = int(solution.iterations or 0)
     msg.residual = float((solution.residuals or {}).get("equilibrium", math.nan))
+
+
+def _fill_force_loop(msg: ControllerState, state) -> None:
+    msg.force_loop_enabled = bool(state.enabled)
+    msg.preload_target = float(state.preload_target)
+    msg.preload_measured = float(state.preload_measured)
+    msg.preload_correction = float(state.preload_correction)
+    msg.pose_error = [float(v) for v in state.pose_error]
+    msg.pose_correction = [float(v) for v in state.pose_correction]
+    msg.force_loop_saturated = bool(state.saturated)
 
 
 def main(args=None) -> None:
