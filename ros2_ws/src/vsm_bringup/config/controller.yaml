@@ -30,4 +30,5 @@
     stiffness_estimate_forgetting: 0.999          # RLS forgetting per RigState sample
     stiffness_estimate_actuator_tolerance: 5.0e-5 # [m] a larger actuator motion starts a new estimate
     stiffness_estimate_min_excitation: 5.0e-4     # [rad] rms pose excursion for a valid estimate
-    stiffness_estimate_min_samples: 100
+    stiffness_estimate_min_samples: 30            # block means
+    stiffness_estimate_average_samples: 10        # RigStates per block mean (angle sensor noise)

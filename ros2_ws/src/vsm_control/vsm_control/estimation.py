@@ -9,7 +9,10 @@ the actuator lengths stay within `actuator_tolerance` of those at the segment's 
                                                  θ_j = [f_0,j, K_j,β, K_j,γ],
 
 identified by recursive least squares with exponential forgetting λ (the two rows share φ, hence
-one gain and one P). The excitation is the control unit's small load perturbations (thesis 4.7:
+one gain and one P). The RLS takes block means of `average_samples` consecutive samples: the angle
+sensors' noise (~2e-4 rad, one 15-bit quantum) is noise in the regressor, which would bias K low by
+var(x) / (var(x) + σ_x²); averaging both x and f over the same block keeps f = f_0 - K x exact and
+divides σ_x² by the block length. The excitation is the control unit's small load perturbations (thesis 4.7:
 torque steps of ~0.1 Nm): without them x does not move and nothing is identifiable (valid False).
 Uncertainty: σ_j² is the forgetting-weighted mean of the squared a-posteriori residuals of row j,
 Cov(θ_j) ≈ σ_j² P (for λ < 1 this overstates the variance by up to a factor (1+λ), so the
@@ -28,9 +31,10 @@ import numpy as np
 class EstimatorConfig:
     forgetting: float = 0.999            # λ per sample [-]
     actuator_tolerance: float = 5e-5     # [m] actuator lengths held "fixed" within this
-    min_samples: int = 100               # samples before the estimate can be valid
+    min_samples: int = 30                # block means before the estimate can be valid
     min_excitation: float = 5e-4         # rms pose excursion [rad] before it can be valid
     initial_covariance: float = 1e6      # P_0 (scale of φ: 1 and rad) [-]
+    average_samples: int = 10            # samples per block mean fed to the RLS [-]
 
     def check(self) -> None:
         if not 0.5 < self.forgetting <= 1.0:
@@ -39,6 +43,8 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"estimator {name}: must be finite and > 0, got {value!r}")
+        if int(self.average_samples) < 1:
+            raise ValueError(f"estimator average_samples: must be >= 1, got {self.average_samples!r}")
         if int(self.min_samples) < 3:
             raise ValueError(f"estimator min_samples: must be >= 3, got {self.min_samples!r}")
 
@@ -49,7 +55,7 @@ class StiffnessEstimateResult:
     std: np.ndarray             # (2,2) one standard deviation per entry [Nm/rad]
     pose: np.ndarray            # (2,) x_0 of the segment [rad]
     actuator_lengths: np.ndarray  # (3,) q_a of the segment [m]
-    samples: int
+    samples: int                # block means in the estimate
     excitation: float           # rms |x - mean x| over the segment (forgetting-weighted) [rad]
     valid: bool
 
@@ -72,6 +78,7 @@ class StiffnessEstimator:
         self._mean = np.zeros(2)        # forgetting-weighted pose moments (excitation)
         self._mean2 = np.zeros(2)
         self.samples = 0
+        self._block: list[tuple[np.ndarray, np.ndarray]] = []
 
     def update(self, pose, torque, actuator_lengths) -> None:
         """Add one measurement: pose x [rad], load f = J†ᵀτ [Nm], actuator lengths q_a [m]."""
@@ -83,6 +90,12 @@ class StiffnessEstimator:
         if self._q0 is None or np.max(np.abs(q - self._q0)) > self.config.actuator_tolerance:
             self.reset()
             self._x0, self._q0 = x.copy(), q.copy()
+        self._block.append((x, f))
+        if len(self._block) < int(self.config.average_samples):
+            return
+        x = np.mean([b[0] for b in self._block], axis=0)
+        f = np.mean([b[1] for b in self._block], axis=0)
+        self._block = []
         lam = self.config.forgetting
         d = x - self._x0
         phi = np.array([1.0, -d[0], -d[1]])

@@ -51,8 +51,11 @@ def declare(node) -> None:
     for name, (attr, text, lo, hi) in ESTIMATOR_PARAMETERS.items():
         node.declare_parameter(name, float(getattr(est, attr)), _float(text, lo, hi))
     node.declare_parameter("stiffness_estimate_min_samples", int(est.min_samples), ParameterDescriptor(
-        description="RigState samples for a valid estimate [-]",
+        description="block means (of stiffness_estimate_average_samples RigStates) for a valid estimate [-]",
         integer_range=[IntegerRange(from_value=3, to_value=100000, step=1)]))
+    node.declare_parameter("stiffness_estimate_average_samples", int(est.average_samples), ParameterDescriptor(
+        description="RigState samples averaged into one RLS update (angle sensor noise) [-]",
+        integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
 
 
 def loop_config(node) -> ForceLoopConfig:
@@ -62,7 +65,9 @@ def loop_config(node) -> ForceLoopConfig:
 
 def estimator_config(node) -> EstimatorConfig:
     values = {attr: float(node.get_parameter(name).value) for name, (attr, *_) in ESTIMATOR_PARAMETERS.items()}
-    return EstimatorConfig(min_samples=int(node.get_parameter("stiffness_estimate_min_samples").value), **values)
+    return EstimatorConfig(min_samples=int(node.get_parameter("stiffness_estimate_min_samples").value),
+                           average_samples=int(node.get_parameter("stiffness_estimate_average_samples").value),
+                           **values)
 
 
 def changed_loop_config(current: ForceLoopConfig, values: dict) -> ForceLoopConfig | None:
@@ -80,8 +85,10 @@ def changed_loop_config(current: ForceLoopConfig, values: dict) -> ForceLoopConf
 
 def changed_estimator_config(current: EstimatorConfig, values: dict) -> EstimatorConfig | None:
     changes = {attr: float(values[name]) for name, (attr, *_) in ESTIMATOR_PARAMETERS.items() if name in values}
-    if "stiffness_estimate_min_samples" in values:
-        changes["min_samples"] = int(values["stiffness_estimate_min_samples"])
+    for name, attr in (("stiffness_estimate_min_samples", "min_samples"),
+                       ("stiffness_estimate_average_samples", "average_samples")):
+        if name in values:
+            changes[attr] = int(values[name])
     if not changes:
         return None
     config = replace(current, **changes)
