@@ -190,14 +190,15 @@ def run(args) -> int:
           file=sys.stderr)
 
     logs = out / "logs"
+    controller_args = ["-p", f"force_loop:={'true' if args.force_loop else 'false'}"]
     if args.rig == "process":
         port = free_port()
         processes = [rig_process(logs, port, truth=args.truth),
                      remote_rig_driver_process(logs, port, rig_params=args.params),
-                     controller_process(logs, rig_params=args.params)]
+                     controller_process(logs, rig_params=args.params, extra=controller_args)]
     else:
         processes = [rig_with_driver_process(logs, truth=args.truth, rig_params=args.params),
-                     controller_process(logs, rig_params=args.params)]
+                     controller_process(logs, rig_params=args.params, extra=controller_args)]
     rclpy.init()
     node = DemoNode()
     recorder = None
@@ -307,6 +308,8 @@ def main(argv=None) -> int:
     parser.add_argument("--truth", default=None, metavar="PATH",
                         help="the simulated rig's own true parameters and imperfections (a vsm_sim truth file, e.g. "
                              "ros2_ws/src/vsm_sim/config/truth_moderate.yaml); default: the ideal rig of config/rig.yaml")
+    parser.add_argument("--force-loop", action=argparse.BooleanOptionalAction, default=False,
+                        help="the controller's force-based loop (parameter force_loop, thesis 5) on or off (default off)")
     parser.add_argument("--params", default=None, metavar="PATH",
                         help="rig parameters the driver, the controller and the demo use (config/rig.yaml format, "
                              "e.g. the output of ./vsm calibrate); default: config/rig.yaml")
