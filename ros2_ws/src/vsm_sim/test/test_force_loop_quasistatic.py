@@ -11,7 +11,7 @@ quasi-static rig model (vsm_sim.quasistatic_rig), in one process at the controll
     range, the spring stroke).
 The control unit is in force mode with zero force (transparent); the rig carries an external torque
 on the end-effector (hold-pose mode: the controller estimates that load from the measured forces).
-Seal friction needs the dynamic rig: see tests/test_force_loop_integration.py.
+Seal friction needs the dynamic rig: test_force_loop_dynamic.py and tests/test_force_loop_integration.py.
 """
 from __future__ import annotations
 
