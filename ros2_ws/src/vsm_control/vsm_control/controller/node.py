@@ -5,6 +5,7 @@ Topics (relative names, so a namespace or remapping moves them):
   sub  vsm/rig_state           vsm_interfaces/RigState            (from the driver)
   pub  vsm/actuator_command    vsm_interfaces/ActuatorCommand     (to the driver)
   pub  vsm/controller_state    vsm_interfaces/ControllerState
+  pub  vsm/stiffness_estimate  vsm_interfaces/StiffnessEstimate   (live K identified on the rig)
   srv  vsm/solve_inverse       vsm_interfaces/SolveInverse        (solves, commands nothing)
 Setpoints come only on the topic (stamped: vsm_control.stamps' rule). Parameters configure how the
 controller works (objective, rates, margins; `ros2 param describe` gives units and ranges), never
@@ -25,6 +26,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vsm_control import topics
 from vsm_control.controller.branch import BranchConfig, BranchState
+from vsm_control.controller import force_params
+from vsm_control.controller.estimate_publisher import StiffnessEstimatePublisher
 from vsm_control.controller.logic import (
     CONFIG_OBJECTIVES, MODE_COMPLIANT, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
@@ -76,6 +79,7 @@ class ControllerNode(Node):
         self.declare_parameter("setpoint_max_age", 0.5, _float_param(
             "a StiffnessSetpoint stamped longer ago than this, or this far in the future, is rejected [s]",
             0.01, 10.0))
+        force_params.declare(self)
 
         self.declare_parameter("branch_preload_rate", 800.0, _float_param(
             "preload branch switch: ramp of the commanded internal preload [N/s] (each step an equilibrium)", 1.0, 1e5))
@@ -97,7 +101,10 @@ class ControllerNode(Node):
             rig_state_timeout=self.get_parameter("rig_state_timeout").value,
             load_filter_gain=self.get_parameter("load_filter_gain").value,
             limit_margin=self.get_parameter("limit_margin").value,
-            stiffness_weights=weights if any(weights) else None, branch=self._branch_config()))
+            stiffness_weights=weights if any(weights) else None, branch=self._branch_config(),
+            force_loop=force_params.loop_config(self)))
+        self.estimate = StiffnessEstimatePublisher(self, self.params, force_params.estimator_config(self),
+                                                   self.get_parameter("stiffness_estimate_rate").value)
         self._rejections = 0
         self._last_rejection = ""
 
@@ -150,6 +157,7 @@ class ControllerNode(Node):
             actuator_positions=np.array(msg.actuator_positions, dtype=float),
             enabled=bool(msg.enabled), faulted=msg.bus_state == RigState.BUS_FAULT,
             fault_reason=msg.fault_reason))
+        self.estimate.add((msg.pitch, msg.roll), msg.leg_forces, msg.actuator_positions)
 
     def _branch_config(self, values=None) -> BranchConfig:
         get = (values or {}).get
@@ -157,19 +165,31 @@ class ControllerNode(Node):
 
     def _on_parameters(self, changed) -> SetParametersResult:
         values = {p.name: p.value for p in changed}
+        branch = None
         if any(name in values for name in BRANCH_PARAMS):
             try:
-                self.logic.with_config(branch=self._branch_config(values))
+                branch = self._branch_config(values)
             except ValueError as err:
                 return SetParametersResult(successful=False, reason=str(err))
         if "objective" in values and values["objective"] not in CONFIG_OBJECTIVES:
             return SetParametersResult(successful=False,
                                        reason=f"objective must be one of {list(CONFIG_OBJECTIVES)}")
+        try:
+            loop = force_params.changed_loop_config(self.logic.config.force_loop, values)
+            estimator = force_params.changed_estimator_config(self.estimate.estimator.config, values)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         for name in ("max_pose_rate", "max_actuator_speed", "rig_state_timeout", "load_filter_gain"):
             if name in values:
                 self.logic.with_config(**{name: float(values[name])})
         if "objective" in values:
             self.logic.with_config(objective=values["objective"])
+        if branch is not None:
+            self.logic.with_config(branch=branch)
+        if loop is not None:
+            self.logic.with_config(force_loop=loop)
+        if estimator is not None:
+            self.estimate.set_config(estimator)
         return SetParametersResult(successful=True)
 
     def _on_solve(self, request: SolveInverse.Request, response: SolveInverse.Response):
@@ -231,6 +251,7 @@ class ControllerNode(Node):
         msg.measured_pose = [float(rig.pose[0]), float(rig.pose[1])] if rig is not None else nan2
         msg.solve_time = float(solve_time)
         _fill_branch(msg, branch if branch is not None else self.logic.branch.state)
+        _fill_force_loop(msg, self.logic.force_loop.state)
         return msg
 
     def _publish_state(self, status, text, sp, solution, external_torque, solve_time, branch=None) -> None:
@@ -271,6 +292,16 @@ def _fill_solution(msg: ControllerState, solution) -> None:
     msg.reachable_roll_stiffness = floats(reachable.get("roll_stiffness"), 2)
     msg.iterations = int(solution.iterations or 0)
     msg.residual = float((solution.residuals or {}).get("equilibrium", math.nan))
+
+
+def _fill_force_loop(msg: ControllerState, state) -> None:
+    msg.force_loop_enabled = bool(state.enabled)
+    msg.preload_target = float(state.preload_target)
+    msg.preload_measured = float(state.preload_measured)
+    msg.preload_correction = float(state.preload_correction)
+    msg.pose_error = [float(v) for v in state.pose_error]
+    msg.pose_correction = [float(v) for v in state.pose_correction]
+    msg.force_loop_saturated = bool(state.saturated)
 
 
 def main(args=None) -> None:
