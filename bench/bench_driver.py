@@ -156,6 +156,9 @@ q0 = [float(v) for v in sys.argv[1:4]]; seconds = float(sys.argv[4]); rate, amp,
 rclpy.init()
 node = rclpy.create_node("bench_controller")
 pub = node.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
+if sys.argv[8] == "claim":   # the vsm_driver node's command authority (the 1 kHz stand-in has none)
+    from vsm_control.authority_client import claim
+    claim(node, "bench_controller", 1, lambda s: rclpy.spin_once(node, timeout_sec=s), 30.0)   # the actuators
 received = []
 node.create_subscription(RigState, topics.RIG_STATE, lambda m: received.append(m.cycle_counter), topics.MONITOR_QOS)
 t0 = time.monotonic()
@@ -164,6 +167,7 @@ def tick():
     s = amp * math.sin(2 * math.pi * freq * t)
     msg = ActuatorCommand()
     msg.header.stamp = node.get_clock().now().to_msg()
+    msg.header.frame_id = "bench_controller"
     msg.actuator_lengths = [q0[0] + s, q0[1] - s, q0[2] + 0.5 * s]
     pub.publish(msg)
 node.create_timer(1.0 / rate, tick)
@@ -174,13 +178,13 @@ print(len(received), flush=True)
 """
 
 
-def _start_controller_process(q0, seconds: float):
+def _start_controller_process(q0, seconds: float, claim: bool = True):
     """The controller stand-in in its own process (as in operation: vsm_controller is a separate
     node), so that the driver process carries only the driver's ROS side."""
     import subprocess
 
     args = [sys.executable, "-c", CONTROLLER_PROCESS, *(f"{v:.9f}" for v in q0), f"{seconds:.3f}",
-            str(COMMAND_RATE), str(COMMAND_AMPLITUDE), str(COMMAND_FREQUENCY)]
+            str(COMMAND_RATE), str(COMMAND_AMPLITUDE), str(COMMAND_FREQUENCY), "claim" if claim else "no-claim"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
     if proc.stdout.readline().strip() != "ready":
         raise RuntimeError("bench controller process did not start")
@@ -332,7 +336,7 @@ def _run_1khz(cfg) -> dict:
         publisher.start()
         q0 = cycle.snapshot().measurement.actuator_positions.copy()
         spin.start()
-        controller = _start_controller_process(q0, DURATION_1K + 4.0)
+        controller = _start_controller_process(q0, DURATION_1K + 4.0, claim=False)
         cycle.wait_cycles(1000, 5.0)
         probe = _start_host_probe(fast.cycle_period, DURATION_1K)
         cycle.record_timing()

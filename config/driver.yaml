@@ -16,6 +16,11 @@ command:
   watchdog_timeout: 0.1         # [s] no fresh ActuatorCommand for this long: hold the setpoint (WARN)
   max_age: 0.5                  # [s] a command whose header stamp is older than this on arrival is rejected
 
+authority:
+  # Command authority (vsm_control.driver.authority, srv vsm/command_authority): a claim lapses when its
+  # holder sends nothing for command.watchdog_timeout; a fresh claim has this long to send its first command.
+  claim_grace: 10.0             # [s] (a `ros2 topic pub` takes seconds to start on a loaded host)
+
 feedback:
   force_margin: 0.0             # [N] added to rig.yaml's max_leg_force before the measured force faults
   pose_margin: 0.05             # [rad] measured pose beyond the work range by more than this: fault

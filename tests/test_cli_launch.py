@@ -18,7 +18,8 @@ pytestmark = pytest.mark.integration
 POSE_TOL = 3e-3            # [rad]
 START_TIMEOUT = 60.0       # [s] launch, DDS discovery, CANopen configure + enable
 MOVE_TIMEOUT = 30.0        # [s]
-FREE_ANKLE = "{header: auto, mode: 1, torque: [0.0, 0.0]}"    # LoadCommand MODE_TORQUE, zero torque
+FREE_ANKLE = "{header: {stamp: now, frame_id: cli}, mode: 1, torque: [0.0, 0.0]}"    # LoadCommand MODE_TORQUE, zero torque
+CLAIM_LOAD_UNIT = "{client_id: cli, action: 0, resources: 2}"     # CommandAuthority: claim the load unit as 'cli'
 
 
 def _setpoint(pitch: float, roll: float, header: str = "header: auto, ") -> str:
@@ -45,7 +46,9 @@ def test_sim_launch_autostart_and_cli_verbs(cli):
         # The daemon discovers the nodes within seconds, as a user sees it too.
         cli.ros2_until("lifecycle", "get", "/vsm_driver", expect="active", timeout=20.0)
         assert "vsm_control controller" in cli.ros2("pkg", "executables", "vsm_control").stdout
-        # The documented way to let the ankle follow a setpoint: free the control unit, then set.
+        # The documented way to let the ankle follow a setpoint: claim the control unit, free it, then set.
+        assert "success=True" in cli.ros2("service", "call", "/vsm/command_authority",
+                                          "vsm_interfaces/srv/CommandAuthority", CLAIM_LOAD_UNIT).stdout
         cli.ros2("topic", "pub", "--once", "-w", "1", "/vsm/load_command", "vsm_interfaces/msg/LoadCommand", FREE_ANKLE)
         cli.ros2("topic", "pub", "--once", "-w", "1", "/vsm/stiffness_setpoint", "vsm_interfaces/msg/StiffnessSetpoint",
                  _setpoint(0.1, 0.0))
@@ -95,6 +98,8 @@ def test_lifecycle_by_hand_in_a_namespace(cli):
         # The /**-keyed parameter file reached the namespaced nodes.
         assert "remote" in cli.ros2("param", "get", "/rig1/vsm_driver", "interface").stdout
         assert "0.9" in cli.ros2("param", "get", "/rig1/vsm_controller", "limit_margin").stdout
+        assert "success=True" in cli.ros2("service", "call", "/rig1/vsm/command_authority",
+                                          "vsm_interfaces/srv/CommandAuthority", CLAIM_LOAD_UNIT).stdout
         cli.ros2("topic", "pub", "--once", "-w", "1", "/rig1/vsm/load_command", "vsm_interfaces/msg/LoadCommand",
                  FREE_ANKLE)
         cli.ros2("topic", "pub", "--once", "-w", "1", "/rig1/vsm/stiffness_setpoint",

@@ -27,12 +27,14 @@ from vsm_control.canbus.config import load_bus_config
 from vsm_control.driver.node import DriverNode
 from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
+from vsm_interfaces.srv import CommandAuthority
 from vsm_sim.devices import SimRig
 from vsm_sim.faults import FaultInjector
 from vsm_sim.quasistatic_rig import QuasiStaticRig
 
 _ids = itertools.count()
 WAIT = 10.0
+CLIENT = "driver_test_probe"        # the probe's command-authority client id (its commands' frame_id)
 
 
 def start_sim_rig(channel: str) -> SimRig:
@@ -59,6 +61,7 @@ class RosBench:
         self.cmd = self.probe.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
         self.load = self.probe.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self.recover = self.probe.create_client(Trigger, topics.RECOVER)
+        self.authority = self.probe.create_client(CommandAuthority, topics.COMMAND_AUTHORITY)
         self.change_state = self.probe.create_client(ChangeState, "/vsm_driver/change_state")
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -94,6 +97,7 @@ class RosBench:
     def command(self, lengths):
         msg = ActuatorCommand()
         msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.header.frame_id = CLIENT
         msg.actuator_lengths = [float(v) for v in lengths]
         self.cmd.publish(msg)
 
@@ -109,7 +113,20 @@ class RosBench:
         return self.transition(Transition.TRANSITION_CONFIGURE)
 
     def activate(self) -> bool:
-        return self.transition(Transition.TRANSITION_ACTIVATE)
+        """Activate, then claim the command authority of the actuators and the load unit as CLIENT."""
+        ok = self.transition(Transition.TRANSITION_ACTIVATE)
+        if ok:
+            answer = self.claim(CLIENT)
+            assert answer.success, answer.message
+        return ok
+
+    def claim(self, client_id: str, action: int = CommandAuthority.Request.ACTION_CLAIM,
+              resources: int = CommandAuthority.Request.RESOURCE_ALL) -> CommandAuthority.Response:
+        assert self.authority.wait_for_service(timeout_sec=WAIT)
+        future = self.authority.call_async(CommandAuthority.Request(client_id=client_id, action=action,
+                                                                    resources=resources))
+        self.wait_until(future.done, "command authority answer")
+        return future.result()
 
     def call_recover(self) -> Trigger.Response:
         assert self.recover.wait_for_service(timeout_sec=WAIT)
@@ -180,8 +197,9 @@ def test_bad_command_through_ros_is_rejected_and_counted(ros):
     ros.cmd.publish(stale)
     ros.wait_until(lambda: ros.node._rejected >= 2, "second rejection")
     assert "header.stamp not set" in ros.node._last_reject
-    assert "`ros2 topic pub`, write `header: auto`" in ros.node._last_reject
+    assert "header: auto" in ros.node._last_reject
     unstamped = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[10.0, 10.0])   # the same rule
+    unstamped.header.frame_id = CLIENT
     ros.load.publish(unstamped)
     ros.wait_until(lambda: ros.node._rejected >= 3, "third rejection")
     assert ros.node._last_reject.startswith("LoadCommand rejected: header.stamp not set")
@@ -194,6 +212,7 @@ def test_load_command_log_line_has_plain_floats(ros, capfd):
     assert ros.configure() and ros.activate()
     msg = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[60.0, -40.0])
     msg.header.stamp = ros.probe.get_clock().now().to_msg()
+    msg.header.frame_id = CLIENT
     ros.load.publish(msg)
     logged = []
     ros.wait_until(lambda: logged.append(capfd.readouterr().err) or "load unit:" in "".join(logged), "load unit log")
@@ -241,3 +260,75 @@ def test_state_is_published_every_nth_cycle_at_the_configured_rate():
         assert steps.min() >= 9 and all(s % 10 in (0, 1, 9) for s in steps)
     finally:
         bench.close()
+
+
+def _stamped(ros, offset: float | None):
+    """A stamp `offset` [s] from now on the probe's clock (None: zero)."""
+    from builtin_interfaces.msg import Time
+    if offset is None:
+        return Time()
+    ns = ros.probe.get_clock().now().nanoseconds + int(offset * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+MAX_AGE = 0.5        # [s] config/driver.yaml command.max_age
+BAD_STAMPS = [(None, "header.stamp not set (zero)"), (-3600.0, "stale: stamped 3600"),
+              (-(MAX_AGE + 0.3), "stale: stamped"), (3600.0, "s in the future"),
+              (MAX_AGE + 0.3, "s in the future")]
+
+
+@pytest.mark.parametrize("topic", ["ActuatorCommand", "LoadCommand"])
+@pytest.mark.parametrize("offset, reason", BAD_STAMPS, ids=["zero", "hour_old", "just_stale", "hour_ahead",
+                                                             "just_ahead"])
+def test_every_command_topic_rejects_zero_stale_and_future_stamps(ros, topic, offset, reason):
+    """The one stamp rule (vsm_control.stamps) on both of the driver's command topics: rejected with
+    the reason, counted, nothing moves (actuators within 1.5 um, the load unit still in position mode)."""
+    assert ros.configure() and ros.activate()
+    before = ros.sim.model.actuator_positions.copy()
+    if topic == "ActuatorCommand":
+        msg = ActuatorCommand(actuator_lengths=[float(v) for v in before + np.array([0.003, 0.0, 0.0])])
+        pub = ros.cmd
+    else:
+        msg = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[60.0, 60.0])
+        pub = ros.load
+    msg.header.stamp, msg.header.frame_id = _stamped(ros, offset), CLIENT
+    pub.publish(msg)
+    ros.wait_until(lambda: ros.node._rejected >= 1, f"the {topic} rejection")
+    assert ros.node._last_reject.startswith(f"{topic} rejected: "), ros.node._last_reject
+    assert reason in ros.node._last_reject, ros.node._last_reject
+    ros.wait_until(lambda: ros.rig_states and ros.rig_states[-1].commands_rejected >= 1, "RigState's count")
+    seen = len(ros.rig_states)
+    ros.wait_until(lambda: len(ros.rig_states) >= seen + 20, "20 more cycles' RigStates (an accepted move would show)")
+    assert np.max(np.abs(ros.sim.model.actuator_positions - before)) <= 1.5e-6
+    assert all(d.mode == cia402.MODE_CSP for d in ros.sim.load_drives)
+
+
+def test_commands_from_a_source_without_the_authority_are_rejected_and_counted(ros):
+    assert ros.configure() and ros.activate()                    # CLIENT holds both resources
+    before = ros.sim.model.actuator_positions.copy()
+    refused = ros.claim("intruder")
+    assert not refused.success and f"held by '{CLIENT}'" in refused.message
+    assert refused.actuators_holder == CLIENT and refused.load_unit_holder == CLIENT
+    for bad in (dict(resources=0), dict(resources=4), dict(action=2)):
+        answer = ros.claim(CLIENT, **bad)
+        assert not answer.success and "unknown" in answer.message, answer.message
+    msg = ActuatorCommand(actuator_lengths=[float(v) for v in before + np.array([0.003, 0.0, 0.0])])
+    msg.header.stamp, msg.header.frame_id = _stamped(ros, 0.0), "intruder"
+    ros.cmd.publish(msg)
+    load = LoadCommand(mode=LoadCommand.MODE_LEG_FORCE, leg_targets=[60.0, 60.0])
+    load.header.stamp, load.header.frame_id = _stamped(ros, 0.0), "intruder"
+    ros.load.publish(load)
+    ros.wait_until(lambda: ros.rig_states and ros.rig_states[-1].commands_rejected_authority >= 2,
+                   "two rejections for authority in RigState")
+    state = ros.rig_states[-1]
+    assert state.command_authority == CLIENT and state.load_unit_authority == CLIENT
+    assert f"held by '{CLIENT}'" in ros.node._last_reject
+    assert np.max(np.abs(ros.sim.model.actuator_positions - before)) <= 1.5e-6
+    assert all(d.mode == cia402.MODE_CSP for d in ros.sim.load_drives)
+    ros.wait_until(lambda: ros.diags and any(kv.key == "commands_rejected_authority" and int(kv.value) >= 2
+                                             for kv in ros.diags[-1].status[0].values), "the count in /diagnostics")
+    # Released, the resources are free and the other source gets them; deactivate frees every claim.
+    assert ros.claim(CLIENT, action=CommandAuthority.Request.ACTION_RELEASE).success
+    assert ros.claim("intruder").success
+    assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+    assert ros.node.authority.holder("actuators", time.monotonic()) == ""

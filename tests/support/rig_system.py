@@ -25,10 +25,11 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from vsm_control import topics
+from vsm_control.authority_client import claim as claim_authority
 from vsm_bringup.system import (LifecycleClient, NodeSpinner, controller_process, free_port,
                                      remote_rig_driver_process, rig_process, wait_until)
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
-from vsm_interfaces.srv import InjectFault
+from vsm_interfaces.srv import CommandAuthority, InjectFault
 
 STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
 SERVICE_TIMEOUT = 20.0      # [s]
@@ -55,6 +56,7 @@ class RigSystem(Node):
         self.setpoint_pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
         self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self._spinner = NodeSpinner(self)
+        self.client_id = self.get_fully_qualified_name()     # the frame_id of its LoadCommands
         self.lifecycle = LifecycleClient(self, spin=self.spin)
         self.recover_client = self.create_client(Trigger, topics.RECOVER)
         self.fault_client = self.create_client(InjectFault, "vsm_sim/inject_fault")
@@ -148,9 +150,12 @@ class RigSystem(Node):
     def send_load_torque(self, torque) -> None:
         """The control unit applies `torque` ON the end-effector [Nm] (the legs then carry -torque).
         Zero torque leaves the ankle free; LoadCommand.MODE_OFF would hold the control unit's legs
-        in position, and with them the end-effector."""
+        in position, and with them the end-effector. Claims the load unit's command authority first
+        (a claim lapses when its holder is silent for the driver's watchdog)."""
+        claim_authority(self, self.client_id, CommandAuthority.Request.RESOURCE_LOAD_UNIT, self.spin, SERVICE_TIMEOUT)
         load = LoadCommand()
         load.header.stamp = self.get_clock().now().to_msg()
+        load.header.frame_id = self.client_id
         load.mode = LoadCommand.MODE_TORQUE
         load.torque = [float(t) for t in torque]
         self.load_pub.publish(load)

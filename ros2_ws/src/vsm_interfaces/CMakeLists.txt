@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/InjectFault.srv"
   "srv/Tare.srv"
   "srv/SetFixture.srv"
+  "srv/CommandAuthority.srv"
   DEPENDENCIES std_msgs
 )
 

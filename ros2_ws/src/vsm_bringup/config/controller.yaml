@@ -13,3 +13,5 @@
     load_filter_gain: 0.2       # hold-pose load estimate, first-order filter per step
     limit_margin: 0.9           # plan within 90 % of the 500 N / 10 bar limits; the driver enforces 100 %
     setpoint_max_age: 0.5       # [s] setpoints stamped longer ago (or this far in the future), or unstamped, are rejected
+    authority_retry_period: 0.5 # [s] a refused or unanswered claim of the actuators' command authority is retried after this
+    release_timeout: 1.0        # [s] on shutdown, wait this long for the driver to confirm the release of the authority

@@ -5,8 +5,11 @@ uint8 MODE_TORQUE = 1              # apply torque `torque` on the end-effector (
 uint8 MODE_LEG_POSITION = 2        # drive the 2 load legs to `leg_targets` [m]
 uint8 MODE_LEG_FORCE = 3           # apply leg forces `leg_targets` [N] (positive = leg pushes)
 
-# header.stamp = when the command was issued; it must be set: a zero stamp is rejected as malformed
-# (from the command line: ros2 topic pub ... "{header: auto, mode: 1, torque: [...]}").
+# header.stamp = when the command was issued; it must be set: a zero, stale or future stamp is rejected
+# (vsm_control.stamps; from the command line `stamp: now`).
+# header.frame_id = the sender's client id, the one it claimed the command authority with
+# (srv CommandAuthority on vsm/command_authority); a command from a source that does not hold the
+# authority is rejected and counted. From the CLI: "{header: {stamp: now, frame_id: cli}, ...}".
 std_msgs/Header header
 uint8 mode                         # MODE_*
 # Torque the control unit applies ON the end-effector [t_pitch, t_roll] [Nm], frame {b} (MODE_TORQUE):

@@ -34,3 +34,5 @@ uint8 load_unit_mode                # LOAD_UNIT_*
 bool[5] homed                       # per drive (3 VSM, 2 load unit): its position is referenced (homed, or an absolute encoder)
 string command_authority            # the source that holds the actuators' command authority ('' = none)
 uint32 commands_rejected            # commands refused since activate (malformed, stale, beyond a limit, not the authority)
+string load_unit_authority          # the source that holds the load unit's command authority ('' = none)
+uint32 commands_rejected_authority  # of commands_rejected: from a source that does not hold the authority

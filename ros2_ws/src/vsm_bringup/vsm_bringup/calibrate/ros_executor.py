@@ -39,17 +39,19 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from vsm_control import topics
+from vsm_control.authority_client import claim as claim_authority
 from vsm_control.calibration.experiment import ExperimentAborted
 from vsm_control.calibration.parameters import TareResult
 from vsm_control.config import config_path, load_yaml
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
-from vsm_interfaces.srv import SetFixture, Tare
+from vsm_interfaces.srv import CommandAuthority, SetFixture, Tare
 
 from ..system import (LifecycleClient, NodeSpinner, driver_process, free_port, remote_rig_driver_process,
                       rig_process, start_processes, wait_until)
 from .tool import MissingService
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
+RECLAIM_AFTER = 2 * COMMAND_PERIOD   # [s] silent this long: claim the command authority again before commanding
 ARRIVED = 2e-5             # [m] a ramp has arrived when every actuator is this close to its target
 RAMP_SLACK = 3.0           # [s] beyond distance / speed before a ramp counts as stalled
 SERVICE_TIMEOUT = 30.0     # [s] homing and tare calls
@@ -84,6 +86,7 @@ class CalibrationNode(Node):
         self.tare_state_client = self.create_client(SetBool, topics.TARE_STATE)
         self.fixture_client = self.create_client(SetFixture, SET_FIXTURE)
         self.spin = NodeSpinner(self)
+        self.client_id = self.get_fully_qualified_name()    # the frame_id of its commands (command authority)
 
     def _on_state(self, msg: RigState) -> None:
         self.rig_state = msg
@@ -117,12 +120,24 @@ class RosExecutor:
         self._rejected = None
 
     # ---- helpers ---------------------------------------------------------------------------------
+    def _authority(self) -> None:
+        """Hold the command authority of the actuators and the load unit before commanding: a claim
+        lapses when its holder is silent for the driver's watchdog (homing, tare, fixtures)."""
+        if time.monotonic() - self._last_command > RECLAIM_AFTER:
+            try:
+                claim_authority(self.node, self.node.client_id, CommandAuthority.Request.RESOURCE_ALL,
+                                self.node.spin, SERVICE_TIMEOUT)
+            except (TimeoutError, RuntimeError) as exc:
+                raise ExperimentAborted(str(exc)) from None
+
     def _send_goal(self, force: bool = False) -> None:
         now = time.monotonic()
         if self.goal is None or (not force and now - self._last_command < COMMAND_PERIOD):
             return
+        self._authority()
         msg = ActuatorCommand()
         msg.header.stamp = self.node.stamp()
+        msg.header.frame_id = self.node.client_id
         msg.actuator_lengths = [float(v) for v in self.goal]
         msg.velocity_limit = float(self.speed)
         self.node.actuator_pub.publish(msg)
@@ -219,13 +234,16 @@ class RosExecutor:
     def set_load(self, mode: str) -> None:
         msg = LoadCommand()
         msg.header.stamp = self.node.stamp()
+        msg.header.frame_id = self.node.client_id
         if mode == "transparent":
             msg.mode, msg.torque = LoadCommand.MODE_TORQUE, [0.0, 0.0]
         elif mode == "hold":
             msg.mode = LoadCommand.MODE_OFF
         else:
             raise ValueError(f"load mode {mode!r}: 'transparent' or 'hold'")
+        self._authority()
         self.node.load_pub.publish(msg)
+        self._last_command = time.monotonic()
 
     def ramp(self, target, speed, record, segment, sweep_leg, stop) -> bool:
         if self.goal is None:

@@ -39,6 +39,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from vsm_control import topics
+from vsm_control.authority_client import claim as claim_authority
 from vsm_bringup.demo import report
 from vsm_bringup.demo.recorder import McapRecorder
 from vsm_bringup.system import (LifecycleClient, NodeSpinner, controller_process, free_port, rig_with_driver_process,
@@ -48,6 +49,7 @@ from vsm_control.model import gait, stiffness
 from vsm_control.config import config_path, load_yaml
 from vsm_control.model.params import load_params
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, StiffnessSetpoint
+from vsm_interfaces.srv import CommandAuthority
 
 PHASE_OBJECTIVES = {"predefined_stiffness": StiffnessSetpoint.OBJECTIVE_WEIGHTED_FIT,
                     "energy_optimal": StiffnessSetpoint.OBJECTIVE_MIN_ENERGY}
@@ -107,6 +109,7 @@ class DemoNode(Node):
         self.setpoint_pub.publish(sp)
         load = LoadCommand()
         load.header.stamp = sp.header.stamp
+        load.header.frame_id = self.get_fully_qualified_name()    # the load unit's command authority
         load.mode = LoadCommand.MODE_TORQUE
         load.torque = [-float(torque), 0.0]  # the control unit applies -f so the legs carry f
         self.load_pub.publish(load)
@@ -114,6 +117,7 @@ class DemoNode(Node):
     def release_load(self) -> None:
         load = LoadCommand()
         load.header.stamp = self.get_clock().now().to_msg()
+        load.header.frame_id = self.get_fully_qualified_name()
         load.mode = LoadCommand.MODE_OFF
         self.load_pub.publish(load)
 
@@ -222,6 +226,11 @@ def run(args) -> int:
                 raise DemoError(f"rig fault after activation: {rs.fault_reason}")
             return rs is not None and rs.enabled
         wait_until(enabled, args.startup_timeout, node.spin, "the rig enabled")
+        try:    # the demo commands the load unit; the controller claims the actuators itself
+            claim_authority(node, node.get_fully_qualified_name(), CommandAuthority.Request.RESOURCE_LOAD_UNIT,
+                            node.spin, args.startup_timeout)
+        except (TimeoutError, RuntimeError) as exc:
+            raise DemoError(str(exc)) from None
         print("[demo] rig enabled; running the stance phase", file=sys.stderr)
         t_start = time.monotonic()
         for phase in args.phases:

@@ -6,6 +6,12 @@ Topics (relative names, so a namespace or remapping moves them):
   pub  vsm/actuator_command    vsm_interfaces/ActuatorCommand     (to the driver)
   pub  vsm/controller_state    vsm_interfaces/ControllerState
   srv  vsm/solve_inverse       vsm_interfaces/SolveInverse        (solves, commands nothing)
+  cli  vsm/command_authority   vsm_interfaces/CommandAuthority    (claims the actuators at start and when
+       RigState shows it does not hold them; commands only while it does; releases on shutdown)
+Commands go out only from the control-step timer, at command_rate whatever the setpoint rate: a
+setpoint is stamp-checked on arrival and kept (the latest supersedes), validated and acted on at
+the next step, so a setpoint flood costs one validation per step. SolveInverse runs in its own
+callback group on a second executor thread, so a flood of requests never starves the control step.
 Setpoints come only on the topic (stamped: vsm_control.stamps' rule). Parameters configure how the
 controller works (objective, rates, margins; `ros2 param describe` gives units and ranges), never
 where the ankle goes. All the mechanics are in vsm_control.controller.logic and vsm_control.model.
@@ -13,25 +19,30 @@ where the ankle goes. All the mechanics are in vsm_control.controller.logic and 
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vsm_control import topics
+from vsm_control.authority_client import AuthorityClient
 from vsm_control.controller.logic import (
     CONFIG_OBJECTIVES, MODE_COMPLIANT, OBJECTIVES, OBJECTIVE_CODES, STATUS_OK,
     ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
 )
 from vsm_control.model.params import load_params
+from vsm_control.security import exit_unless_secure
 from vsm_control.stamps import StampRejected, stamp_age
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, RigState, StiffnessSetpoint
-from vsm_interfaces.srv import SolveInverse
+from vsm_interfaces.srv import CommandAuthority, SolveInverse
 
 # SolveInverse may be called by many clients at once: keep every request (KEEP_ALL, reliable) so a
 # flood is answered in turn instead of being dropped by a full history queue and left hanging.
@@ -84,14 +95,26 @@ class ControllerNode(Node):
             load_filter_gain=self.get_parameter("load_filter_gain").value,
             limit_margin=self.get_parameter("limit_margin").value,
             stiffness_weights=weights if any(weights) else None))
+        self.declare_parameter("authority_retry_period", 0.5, _float_param(
+            "a refused or unanswered command-authority claim is retried after this long [s]", 0.01, 10.0))
+        self.declare_parameter("release_timeout", 1.0, _float_param(
+            "on shutdown, wait this long for the driver to confirm the release of the command authority [s]",
+            0.0, 10.0, True))
         self._rejections = 0
         self._last_rejection = ""
+        self._pending: StiffnessSetpoint | None = None     # the latest stamp-checked setpoint, not yet validated
+        self._rig_msg: RigState | None = None
+        self.authority = AuthorityClient(self, self.get_fully_qualified_name(),
+                                         CommandAuthority.Request.RESOURCE_ACTUATORS)
+        self._claimed_at = -math.inf
+        self._granted = False      # a claim granted since the last RigState
 
         self.command_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.STATE_QOS)
         self.create_subscription(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, self._on_setpoint, topics.COMMAND_QOS)
         self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.STATE_QOS)
-        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve, qos_profile=SERVICE_QOS)
+        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve, qos_profile=SERVICE_QOS,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self.add_on_set_parameters_callback(self._on_parameters)
         period = 1.0 / self.get_parameter("command_rate").value
         self.create_timer(period, self._on_timer)
@@ -107,6 +130,12 @@ class ControllerNode(Node):
         except StampRejected as exc:
             self._reject(STATUS_INVALID_SETPOINT, str(exc))
             return
+        self._pending = msg       # validated at the next control step (one validation per step)
+
+    def _take_setpoint(self) -> None:
+        msg, self._pending = self._pending, None
+        if msg is None:
+            return
         objective = OBJECTIVES.get(int(msg.objective), "") if msg.objective else ""
         if msg.objective and not objective:
             self._reject(STATUS_INVALID_SETPOINT, f"unknown objective code {msg.objective} "
@@ -117,8 +146,6 @@ class ControllerNode(Node):
         status, reason = self.logic.set_setpoint(sp)
         if status != STATUS_OK:
             self._reject(status, reason)
-        else:
-            self._on_timer()  # act on a new setpoint at once, not at the next tick
 
     def _reject(self, status: int, reason: str) -> None:
         """Report a rejected setpoint once, at once: its status and reason, with the setpoint in
@@ -130,6 +157,8 @@ class ControllerNode(Node):
                             np.full(2, math.nan), 0.0)
 
     def _on_rig_state(self, msg: RigState) -> None:
+        self._rig_msg = msg
+        self._granted = False      # from now on RigState.command_authority tells
         self.logic.update_rig(RigMeasurement(
             stamp=time.monotonic(), pose=np.array([msg.pitch, msg.roll]),
             leg_forces=np.array(msg.leg_forces, dtype=float),
@@ -169,15 +198,41 @@ class ControllerNode(Node):
         return response
 
     # -- the control step ------------------------------------------------------------------------
+    def _holds_authority(self, now: float) -> bool:
+        """Whether the driver obeys our commands: the last RigState shows us holding the actuators,
+        or a claim was granted after it; otherwise claim (again), at most every retry period."""
+        if self.authority.holds(self._rig_msg) or self._granted:
+            return True
+        in_flight = self.authority.pending is not None and not self.authority.pending.done()
+        if not in_flight and now - self._claimed_at >= self.get_parameter("authority_retry_period").value:
+            future = self.authority.claim_async()
+            if future is not None:
+                self._claimed_at = now
+                future.add_done_callback(self._on_claim_answer)
+        return False
+
+    def _on_claim_answer(self, future) -> None:
+        answer = future.result()
+        self._granted = answer is not None and answer.success
+
     def _on_timer(self) -> None:
-        result = self.logic.step(time.monotonic())
-        if result.command is not None:
+        self._take_setpoint()
+        now = time.monotonic()
+        result = self.logic.step(now)
+        if result.command is None and self.authority.pending is None:
+            self._holds_authority(now)            # claim at start, before the first command
+        elif result.command is not None and self._holds_authority(now):
             # Also when a mid-ramp solve failed: the last valid command stays in force.
             cmd = ActuatorCommand()
             cmd.header.stamp = self.get_clock().now().to_msg()
+            cmd.header.frame_id = self.authority.client_id
             cmd.actuator_lengths = [float(v) for v in result.command]
             cmd.velocity_limit = float(self.logic.config.max_actuator_speed)
             self.command_pub.publish(cmd)
+        elif result.command is not None:
+            holder = self._rig_msg.command_authority if self._rig_msg is not None else ""
+            result.status_text += (f" (not commanding: the actuators' command authority is held by '{holder}')"
+                                   if holder else " (not commanding: claiming the actuators' command authority)")
         self._publish_state(result.status, result.status_text, result.setpoint, result.solution, result.external_torque, result.solve_time)
 
     def _state_message(self, status, text, sp, solution, external_torque, solve_time) -> ControllerState:
@@ -238,16 +293,42 @@ def _fill_solution(msg: ControllerState, solution) -> None:
     msg.residual = float((solution.residuals or {}).get("equilibrium", math.nan))
 
 
+def _release_authority(node: ControllerNode, executor) -> None:
+    """Release the actuators' command authority and wait (release_timeout) for the driver's answer."""
+    future = node.authority.release_async()
+    deadline = time.monotonic() + node.get_parameter("release_timeout").value
+    while future is not None and not future.done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    answer = future.result() if future is not None and future.done() else None
+    if answer is not None and answer.success:
+        node.get_logger().info(f"command authority released: {answer.message}")
+
+
+def _stop_on_sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt    # SIGTERM as SIGINT: release the authority, then exit
+
+
 def main(args=None) -> None:
-    rclpy.init(args=args if args is not None else sys.argv)
+    exit_unless_secure(args if args is not None else sys.argv)     # never run unsecured when asked to be secure
+    # rclpy's signal handlers would shut the context down before the release could be sent.
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     node = None
+    executor = MultiThreadedExecutor(num_threads=2)     # the control step and SolveInverse
     try:
         node = ControllerNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            if rclpy.ok():
+                try:
+                    _release_authority(node, executor)
+                except KeyboardInterrupt:
+                    pass
+            executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
 

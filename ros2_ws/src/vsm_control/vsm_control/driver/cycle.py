@@ -45,6 +45,7 @@ from .realtime import apply_cycle_thread_settings, restore
 from .safety import (CommandRejected, FeedbackMonitor, LoadTarget, Measurement, SafetyLimits,
                      validate_actuator_command, validate_load_command)
 from .snapshot import CycleSnapshot, DriveStatus
+from .sync_dating import SyncHistory
 from .states import DRIVE_FAULTED, DRIVE_OFF, SUPERVISED, DriverFault, DriverState, Event, drive_target, transition
 from .timing import DeadlineWaiter, WakeMarginPolicy
 
@@ -89,6 +90,7 @@ class DriverCycle(CommissioningSteps):
         # commands
         self._goal: np.ndarray | None = None
         self._goal_velocity = limits.vsm_velocity_limit
+        self._syncs = SyncHistory()          # SYNC send times: feedback dated by its SYNC (velocities)
         self._goal_time = -math.inf
         self._load_target = LoadTarget("hold", None)
         self.holding = True
@@ -439,6 +441,7 @@ class DriverCycle(CommissioningSteps):
                 t_sync = clock()
                 complete = self._loss.count(self._last_sync)
                 self._send_sync()
+                self._syncs.record(t_sync)
                 waiter.after_sync()
                 previous_sync, self._last_sync = self._last_sync, t_sync
                 t0 = clock()
@@ -513,7 +516,7 @@ class DriverCycle(CommissioningSteps):
 
     def _read_feedback(self, dt: float) -> None:
         for c in self._ctl:
-            c.update(dt)
+            c.update(dt, self._syncs.dated)
         read = self._sensors.read(self._vsm, self._load)
         if read is None:
             return

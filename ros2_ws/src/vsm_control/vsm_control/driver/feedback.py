@@ -8,7 +8,8 @@ Units SI: positions [m], forces [N], angles [rad], times [s].
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +18,10 @@ from vsm_control.canbus.config import DeviceConfig
 from vsm_control.canbus.devices import RemoteDrive, RemoteMeasuringModule
 
 from .safety import Measurement
+
+#: TPDOs an actuator velocity is taken over: a TPDO dated one SYNC late (it arrived after the next
+#: SYNC) then errs by at most 1/VELOCITY_SAMPLES of the interval instead of doubling it.
+VELOCITY_SAMPLES = 4
 
 
 @dataclass
@@ -32,18 +37,29 @@ class DriveCtl:
     position: float = math.nan           # [m]
     force: float | None = None           # [N]
     stamp: float = -math.inf             # monotonic time of the TPDO
-    velocity: float = 0.0                # [m/s] finite difference over the cycle
+    velocity: float = 0.0                # [m/s] over the last VELOCITY_SAMPLES TPDOs, SYNC-dated (driver.sync_dating)
+    samples: deque = field(default_factory=lambda: deque(maxlen=VELOCITY_SAMPLES + 1))   # (SYNC time, position)
     mode_shown: int = cia402.MODE_CSP
     mode_wanted: int = cia402.MODE_CSP
     boot_ups: int = 0                    # boot-up messages seen when last enabled
 
-    def update(self, dt: float) -> None:
-        """Take the drive's last TPDO (a new one: velocity over `dt` [s]) and its mode display."""
+    def update(self, dt: float, dated=None) -> None:
+        """Take the drive's last TPDO and its mode display. A new TPDO's velocity: the position
+        difference over the last VELOCITY_SAMPLES samples divided by the time between the SYNCs
+        they answer (`dated(stamp)`, driver.sync_dating); without `dated`, over `dt` [s]."""
         fb = self.drive.decode_feedback()
         if fb is not None:
             sw, pos, force, stamp = fb
             if stamp != self.stamp:
-                if math.isfinite(self.position) and dt > 0 and math.isfinite(dt):
+                t_sample = dated(stamp) if dated is not None else math.nan
+                if math.isfinite(t_sample) and math.isfinite(pos):
+                    if self.samples and t_sample <= self.samples[-1][0]:
+                        self.samples.clear()       # two TPDOs dated to one SYNC: start over
+                    self.samples.append((t_sample, pos))
+                    (t0, p0), (t1, p1) = self.samples[0], self.samples[-1]
+                    if t1 > t0:
+                        self.velocity = (p1 - p0) / (t1 - t0)
+                elif math.isfinite(self.position) and dt > 0 and math.isfinite(dt):
                     self.velocity = (pos - self.position) / dt
                 self.statusword, self.position, self.force, self.stamp = sw, pos, force, stamp
                 self.state = cia402.state_from_statusword(sw)

@@ -149,6 +149,7 @@ class HomingRun:
         if sw & cia402.SW_HOMING_ATTAINED:
             if not self.referenced:
                 c.velocity = 0.0          # the counter jumped to the reference: not a motion
+                c.samples.clear()
             self.referenced = True
             distance = abs(c.position - self.switch_position)
             if distance > self.search_distance:

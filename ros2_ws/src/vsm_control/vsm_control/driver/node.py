@@ -19,8 +19,10 @@ Topics (relative names: a namespace moves them, /diagnostics stays absolute; vsm
   pub  /diagnostics          diagnostic_msgs/DiagnosticArray  per device and the bus, at diagnostics_rate
   srv  vsm/recover           std_srvs/Trigger                 clear a fault, re-enable at the measured positions
   srv  vsm/home, vsm/tare_state, vsm/tare                     commissioning (driver.commissioning_ros)
+  srv  vsm/command_authority vsm_interfaces/CommandAuthority claim / release the actuators, the load unit
 RigState carries the measurement corrected by the rig file's calibration (driver.corrections).
-Commands need a header stamp (a zero stamp is rejected; `ros2 topic pub`: `header: auto`).
+Commands are obeyed only from the holder of the command authority (header.frame_id = its client id,
+driver.authority) and with a valid header stamp (vsm_control.stamps; `ros2 topic pub`: `stamp: now`).
 The cycle (vsm_control.driver.cycle) runs in its own thread; this node only moves data between
 ROS and it. The state topics are published from a thread the cycle wakes (every n-th cycle, right
 after its RPDOs: vsm_control.driver.publishing), so publishing never competes with the next SYNC.
@@ -33,10 +35,11 @@ import logging
 import math
 import signal
 import sys
+import time
 
 import can
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from lifecycle_msgs.msg import Transition
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
@@ -50,6 +53,8 @@ from vsm_control.canbus.config import BusConfig, load_bus_config
 from vsm_control.canbus.errors import CanBusError
 from vsm_control.canbus.network import RigBus
 from vsm_control.driver import lifecycle_guard
+from vsm_control.driver.authority import ACTUATORS, LOAD_UNIT, AuthorityRejected, CommandAuthority
+from vsm_control.driver.authority_ros import AuthorityService
 from vsm_control.driver.bringup import DriverSession
 from vsm_control.driver.commissioning_ros import CommissioningServices
 from vsm_control.driver.cycle import DriverCycle
@@ -60,6 +65,8 @@ from vsm_control.driver.publishing import CyclePublisher, cycles_per_publication
 from vsm_control.driver.safety import CommandRejected, load_safety_limits
 from vsm_control.driver.states import DriverFault, DriverState
 from vsm_control.model.params import load_params
+from vsm_control.security import exit_unless_secure
+from vsm_control.stamps import StampRejected, stamp_age
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 
 REJECT_LOG_PERIOD = 1.0            # [s] throttle of the rejected-command log line
@@ -68,7 +75,6 @@ SPIN_POLL = 0.1                    # [s] main loop: how soon a signal is acted o
 #: configuration files (ConfigError and ParameterError are ValueErrors), the enable sequence.
 CONFIGURE_ERRORS = (CanBusError, can.CanError, OSError, ValueError)
 ACTIVATE_ERRORS = (DriverFault, CanBusError, can.CanError, OSError)
-ZERO_STAMP = "header.stamp not set (zero): stamp every command (with `ros2 topic pub`, write `header: auto`)"
 
 
 def _descriptor(description: str, read_only: bool = True, lo: float | None = None, hi: float | None = None,
@@ -124,6 +130,7 @@ class DriverNode(LifecycleNode):
         self._last_reject_log = -math.inf
         self._fault_logged = ""
         self._rig_state_msg: RigState | None = None
+        self.authority: CommandAuthority | None = None     # driver.authority: who may command
 
     @property
     def cycle(self) -> DriverCycle | None:
@@ -158,6 +165,7 @@ class DriverNode(LifecycleNode):
             params = load_params(p("rig_params").value or None)
             self.limits = load_safety_limits(p("driver_config").value or None, params)
             self.session = DriverSession.open(cfg, self.limits)    # refuses an overloaded configuration
+            self.authority = CommandAuthority(self.limits.watchdog_timeout, self.limits.claim_grace)
         except CONFIGURE_ERRORS as exc:
             self._release()
             return self._fail(f"configure failed on {where}", exc)
@@ -195,6 +203,7 @@ class DriverNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_cycle()
+        self.authority.clear()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -246,6 +255,7 @@ class DriverNode(LifecycleNode):
                                              topics.COMMAND_QOS)),
             ("srv", self.create_service(Trigger, topics.RECOVER, self._on_recover)),
             *CommissioningServices(self).entities(),
+            *AuthorityService(self, self.authority).entities(),
         ]
         # Published from a thread woken by the cycle (vsm_control.driver.publishing), not by timers.
         period = self.cycle.period
@@ -272,14 +282,16 @@ class DriverNode(LifecycleNode):
         self._entities = []
 
     # ---- commands -------------------------------------------------------------------------------
-    def _age(self, stamp) -> float:
-        """[s] since the command's header stamp; a zero stamp counts as malformed."""
-        if stamp.sec == 0 and stamp.nanosec == 0:
-            raise CommandRejected(ZERO_STAMP)
-        age = (self.get_clock().now().nanoseconds - (stamp.sec * 1_000_000_000 + stamp.nanosec)) * 1e-9
-        if age < -self.limits.max_command_age:
-            raise CommandRejected(f"header.stamp {-age:.3f} s in the future")
-        return max(age, 0.0)
+    def _age(self, header, resource: str) -> float:
+        """[s] since the command's header stamp (vsm_control.stamps' rule: zero, stale and future
+        stamps refused), then the check that its source (header.frame_id) holds `resource`."""
+        try:
+            age = stamp_age(header.stamp.sec, header.stamp.nanosec, self.get_clock().now().nanoseconds,
+                            self.limits.max_command_age)
+            self.authority.check(resource, header.frame_id, time.monotonic())
+            return age
+        except (AuthorityRejected, StampRejected) as exc:
+            raise CommandRejected(str(exc)) from None
 
     def _reject(self, what: str, exc: Exception) -> None:
         self._rejected += 1
@@ -293,7 +305,7 @@ class DriverNode(LifecycleNode):
         if self.cycle is None:
             return
         try:
-            self.cycle.command_actuators(list(msg.actuator_lengths), msg.velocity_limit, self._age(msg.header.stamp))
+            self.cycle.command_actuators(list(msg.actuator_lengths), msg.velocity_limit, self._age(msg.header, ACTUATORS))
         except CommandRejected as exc:
             self._reject("ActuatorCommand", exc)
 
@@ -302,7 +314,7 @@ class DriverNode(LifecycleNode):
             return
         try:
             target = self.cycle.command_load(int(msg.mode), list(msg.torque), list(msg.leg_targets),
-                                             self._age(msg.header.stamp))
+                                             self._age(msg.header, LOAD_UNIT))
             values = [] if target.values is None else [round(float(v), 6) for v in target.values]
             self.get_logger().info(f"load unit: {target.mode} {values}")
         except CommandRejected as exc:
@@ -335,6 +347,7 @@ class DriverNode(LifecycleNode):
         snap = self.cycle.snapshot()
         now = self.get_clock().now().to_msg()
         self._rig_state_msg = build_rig_state(snap, now, self._rig_state_msg)
+        self._authority_fields(self._rig_state_msg)
         self.rig_state_pub.publish(self._rig_state_msg)
         joints = build_joint_state(snap, now)
         if joints is not None:
@@ -347,7 +360,21 @@ class DriverNode(LifecycleNode):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = build_diagnostics(self.cycle.snapshot(), self.bus.cfg, self.bus.load, self.limits,
                                        self._rejected, self._last_reject)
+        held = self._authority_fields(RigState())
+        arr.status[0].values += [KeyValue(key="command_authority_actuators", value=held.command_authority),
+                                 KeyValue(key="command_authority_load_unit", value=held.load_unit_authority),
+                                 KeyValue(key="commands_rejected_authority",
+                                          value=str(held.commands_rejected_authority))]
         self.diag_pub.publish(arr)
+
+    def _authority_fields(self, msg: RigState) -> RigState:
+        """RigState's authority holders and rejection counts (driver.authority)."""
+        now = time.monotonic()
+        msg.command_authority = self.authority.holder(ACTUATORS, now)
+        msg.load_unit_authority = self.authority.holder(LOAD_UNIT, now)
+        msg.commands_rejected = self._rejected
+        msg.commands_rejected_authority = self.authority.rejected
+        return msg
 
 
 class _RosLogHandler(logging.Handler):
@@ -400,6 +427,7 @@ def _autostart(node: DriverNode) -> int:
 
 
 def main(args=None) -> int:
+    exit_unless_secure(args if args is not None else sys.argv)     # never run unsecured when asked to be secure
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _SignalStop()
     node = DriverNode()

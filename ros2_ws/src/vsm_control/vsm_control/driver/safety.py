@@ -91,6 +91,7 @@ class SafetyLimits:
     tare_max_samples: int = 20000       # largest Tare request
     tare_max_force_std: float = 5.0     # [N] a noisier force channel: the rig is not at rest, tare refused
     tare_max_angle_std: float = 0.002   # [rad]
+    claim_grace: float = 10.0           # [s] a fresh command-authority claim's time to its first command (driver.authority)
 
     @property
     def vsm_position_limits(self) -> list[tuple[float, float]]:
@@ -144,6 +145,7 @@ def load_safety_limits(driver_config: str | Path | None = None,
         tare_max_samples=section_integer(tare, "max_samples", "tare", lo=2),
         tare_max_force_std=section_number(tare, "max_force_std", "tare", positive=True),
         tare_max_angle_std=section_number(tare, "max_angle_std", "tare", positive=True),
+        claim_grace=section_number(require(raw, "authority", str(path)), "claim_grace", "authority", positive=True),
     )
 
 
