@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 
 from support.message_fill import filled, message_types
 from support.ros_process import python_module, start_process, stop_process, wait_for
-from vsm_interfaces.srv import InjectFault, SetFixture, SolveInverse, Tare
+from vsm_interfaces.srv import CommandAuthority, InjectFault, SetFixture, SolveInverse, Tare
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 DISCOVERY_TIMEOUT_S = 20.0  # DDS discovery of a new process takes 0-3 s here; generous for a loaded CI
@@ -111,3 +111,15 @@ def test_set_fixture_service_round_trip(ros_node):
     wait_for(future.done, DISCOVERY_TIMEOUT_S, _spin(ros_node), "service answer")
     answer = future.result()
     assert answer.success and answer.message == "True|False|True"
+
+
+def test_command_authority_service_round_trip(ros_node):
+    client = ros_node.create_client(CommandAuthority, "/roundtrip/command_authority")
+    wait_for(lambda: client.service_is_ready(), DISCOVERY_TIMEOUT_S, _spin(ros_node), "echo service")
+    future = client.call_async(CommandAuthority.Request(client_id="/rig1/vsm_controller",
+                                                        action=CommandAuthority.Request.ACTION_RELEASE,
+                                                        resources=CommandAuthority.Request.RESOURCE_ALL))
+    wait_for(future.done, DISCOVERY_TIMEOUT_S, _spin(ros_node), "service answer")
+    answer = future.result()
+    assert answer.success and answer.message == "/rig1/vsm_controller|1|3"
+    assert answer.actuators_holder == answer.load_unit_holder == "/rig1/vsm_controller"

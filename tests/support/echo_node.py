@@ -11,7 +11,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 
 from support.message_fill import message_types
-from vsm_interfaces.srv import InjectFault, SetFixture, SolveInverse, Tare
+from vsm_interfaces.srv import CommandAuthority, InjectFault, SetFixture, SolveInverse, Tare
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -28,6 +28,7 @@ class EchoNode(Node):
         self.create_service(InjectFault, "/roundtrip/inject_fault", self._inject)
         self.create_service(Tare, "/roundtrip/tare", self._tare)
         self.create_service(SetFixture, "/roundtrip/set_fixture", self._fixture)
+        self.create_service(CommandAuthority, "/roundtrip/command_authority", self._authority)
         print("echo node ready", flush=True)
 
     def _inject(self, request, response):
@@ -44,6 +45,12 @@ class EchoNode(Node):
         response.angle_offsets = [-1e-3 * request.samples, 2e-3]
         response.angle_std = [1e-4, 2e-4]
         response.message = "echo"
+        return response
+
+    def _authority(self, request, response):
+        response.success = True
+        response.message = f"{request.client_id}|{request.action}|{request.resources}"
+        response.actuators_holder = response.load_unit_holder = request.client_id
         return response
 
     def _fixture(self, request, response):

@@ -45,6 +45,8 @@ class AuthorityService:
         response.success, response.message = ok, message
         response.actuators_holder = self.authority.holder(ACTUATORS, now)
         response.load_unit_holder = self.authority.holder(LOAD_UNIT, now)
-        log = self.node.get_logger()
-        (log.info if ok else log.warning)(f"command authority: {message}")
+        if ok:       # (rclpy's logger wants one severity per call site)
+            self.node.get_logger().info(f"command authority: {message}")
+        else:
+            self.node.get_logger().warning(f"command authority: {message}")
         return response
