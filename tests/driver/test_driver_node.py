@@ -332,3 +332,60 @@ def test_commands_from_a_source_without_the_authority_are_rejected_and_counted(r
     assert ros.claim("intruder").success
     assert ros.transition(Transition.TRANSITION_DEACTIVATE)
     assert ros.node.authority.holder("actuators", time.monotonic()) == ""
+
+
+def test_two_publishers_the_controller_process_holds_the_actuators_until_it_releases(ros, tmp_path):
+    """Two command sources in their own processes over DDS against this driver: the controller
+    (claims the actuators at start) and support/command_source.py (claims again and again, commands
+    leg 1 3 mm away). The second is refused and counted, its commands move nothing; the controller's
+    Ctrl-C releases the actuators and the second source gets them and is obeyed."""
+    from vsm_bringup.system import controller_process
+    from vsm_interfaces.msg import StiffnessSetpoint
+
+    from support.ros_process import python_module, start_process, stop_process
+
+    controller_id, timeout = "/vsm_controller", 40.0
+    assert ros.configure() and ros.transition(Transition.TRANSITION_ACTIVATE)       # nobody claims here
+    setpoints = ros.probe.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
+    controller = controller_process(tmp_path).start()
+    intruder = None
+    try:
+        def commanding() -> bool:        # a setpoint at the neutral pose until the controller commands with it
+            sp = StiffnessSetpoint(pitch_stiffness=float("nan"), roll_stiffness=float("nan"))
+            sp.header.stamp = _stamped(ros, 0.0)
+            setpoints.publish(sp)
+            return bool(ros.rig_states) and ros.rig_states[-1].command_authority == controller_id \
+                and not ros.rig_states[-1].holding
+        ros.wait_until(commanding, "the controller holding and commanding the actuators", timeout)
+        seen = len(ros.rig_states)
+        ros.wait_until(lambda: len(ros.rig_states) >= seen + 50, "50 RigStates")
+        q0 = np.array(ros.rig_states[-1].actuator_positions)
+        rejected0 = ros.rig_states[-1].commands_rejected_authority
+        target = q0 + np.array([0.003, 0.0, 0.0])
+        log = tmp_path / "intruder.log"
+        intruder = start_process(python_module(
+            "support.command_source", "--client-id", "intruder",
+            "--resources", str(CommandAuthority.Request.RESOURCE_ACTUATORS),
+            "--lengths", *(f"{v:.9f}" for v in target)), log)
+        worst = [0.0]
+
+        def rejected() -> bool:
+            if ros.rig_states:
+                worst[0] = max(worst[0], float(np.max(np.abs(np.array(ros.rig_states[-1].actuator_positions) - q0))))
+            return bool(ros.rig_states) and ros.rig_states[-1].commands_rejected_authority - rejected0 >= 100
+        ros.wait_until(rejected, "100 of the second source's commands rejected", timeout)
+        print(f"second source: {ros.rig_states[-1].commands_rejected_authority - rejected0} commands rejected, "
+              f"largest actuator deviation {worst[0] * 1e3:.4f} mm")
+        assert worst[0] < 5e-4
+        assert ros.rig_states[-1].command_authority == controller_id
+        assert f"claim: success=False refused: actuators held by '{controller_id}'" in log.read_text()
+        controller.stop()                                   # SIGINT: the controller releases
+        assert "command authority released" in (tmp_path / "controller.log").read_text()
+        ros.wait_until(lambda: ros.rig_states[-1].command_authority == "intruder", "the second source's claim", timeout)
+        ros.wait_until(lambda: abs(ros.rig_states[-1].actuator_positions[0] - target[0]) < 1e-4,
+                       "leg 1 at the second source's target", timeout)
+    finally:
+        if intruder is not None:
+            stop_process(intruder)
+        controller.stop()
+    assert "released: success=True" in log.read_text()
