@@ -51,6 +51,23 @@ def test_a_silent_holder_lapses_after_the_watchdog_and_a_fresh_claim_after_the_g
     with pytest.raises(AuthorityRejected):
         auth.check(ACTUATORS, "ctrl", last + TIMEOUT + 3e-3)
 
+
+def test_a_lapsed_claim_nobody_took_comes_back_with_its_holders_next_command(auth):
+    """A late command (the driver's executor stalled past the watchdog) is not a takeover; once
+    another source has claimed, or the holder released, it is."""
+    assert auth.claim("ctrl", (ACTUATORS,), 0.0)[0]
+    auth.check(ACTUATORS, "ctrl", 0.1)
+    assert auth.holder(ACTUATORS, 0.1 + GRACE + 0.5) == ""          # lapsed
+    with pytest.raises(AuthorityRejected):
+        auth.check(ACTUATORS, "other", GRACE + 0.6)
+    auth.check(ACTUATORS, "ctrl", GRACE + 0.7)                        # back, nobody claimed meanwhile
+    assert auth.holder(ACTUATORS, GRACE + 0.7) == "ctrl"
+    assert auth.holder(ACTUATORS, GRACE + 0.7 + TIMEOUT + 1e-3) == ""
+    assert auth.claim("other", (ACTUATORS,), GRACE + 1.0)[0]          # another claim ends the way back
+    assert auth.release("other", (ACTUATORS,), GRACE + 1.1)[0]
+    with pytest.raises(AuthorityRejected):
+        auth.check(ACTUATORS, "ctrl", GRACE + 1.2)
+
     fresh = CommandAuthority(TIMEOUT, GRACE)
     assert fresh.claim("cli", (ACTUATORS,), 0.0)[0]
     assert fresh.holder(ACTUATORS, GRACE + 1e-3) == ""       # never commanded: lapses after the grace

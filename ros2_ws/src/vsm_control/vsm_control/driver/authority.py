@@ -12,7 +12,9 @@ no renewed claim) for the resource's timeout [s]: for the actuators the command 
 holds its last command; the load unit has no watchdog (its last command stays in force, sent once),
 so its claim lapses after authority.claim_grace of silence. A fresh claim has
 `grace` [s] (authority.claim_grace) to send its first command (a CLI user's `ros2 topic pub` takes a
-second or two to start). A live holder is never taken over: it releases, or falls silent.
+second or two to start). A live holder is never taken over: it releases, or falls silent. A lapsed
+claim that nobody else has claimed since comes back with its holder's next command (a late command,
+e.g. the driver's own executor stalled, is not a takeover); a release or another claim ends that.
 Times are the caller's monotonic clock [s].
 """
 from __future__ import annotations
@@ -57,6 +59,7 @@ class CommandAuthority:
         self.timeout, self.grace = float(timeout), float(grace)
         self.timeouts = {ACTUATORS: self.timeout, LOAD_UNIT: self.grace}
         self._claims: dict[str, Claim] = {}
+        self._lapsed: dict[str, str] = {}       # resource -> the holder whose claim lapsed, unclaimed since
         self._lock = threading.Lock()
         self.rejected = 0              # commands refused because their source is not the holder
 
@@ -64,6 +67,7 @@ class CommandAuthority:
         claim = self._claims.get(resource)
         if claim is not None and now > claim.deadline:
             del self._claims[resource]
+            self._lapsed[resource] = claim.holder
             return None
         return claim
 
@@ -85,6 +89,7 @@ class CommandAuthority:
                                "release, or its claim lapses after its silence: actuators "
                                f"{self.timeout:g} s, load unit {self.grace:g} s)")
             for r in resources:
+                self._lapsed.pop(r, None)
                 c = self._claims.get(r)
                 renewed = c is not None and c.holder == client_id
                 self._claims[r] = Claim(client_id, max(now + self.grace, c.deadline) if renewed else now + self.grace)
@@ -99,6 +104,7 @@ class CommandAuthority:
                                f"(held by: {', '.join(repr(self._holder(r)) for r in foreign)})")
             for r in resources:
                 del self._claims[r]
+                self._lapsed.pop(r, None)
         return True, f"'{client_id}' released {', '.join(resources)}"
 
     def _holder(self, resource: str) -> str:
@@ -110,6 +116,9 @@ class CommandAuthority:
         for the resource's timeout, or AuthorityRejected (counted)."""
         with self._lock:
             claim = self._live(resource, now)
+            if claim is None and self._lapsed.get(resource) == source and source:
+                claim = self._claims[resource] = Claim(source, now)      # its lapsed claim, unclaimed since
+                del self._lapsed[resource]
             if claim is not None and claim.holder == source:
                 claim.deadline = max(claim.deadline, now + self.timeouts[resource])
                 return
@@ -123,3 +132,4 @@ class CommandAuthority:
         """Release every claim (deactivate, cleanup)."""
         with self._lock:
             self._claims.clear()
+            self._lapsed.clear()
