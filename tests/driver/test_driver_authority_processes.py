@@ -5,7 +5,8 @@ second command source (support/command_source.py) that commands leg 1 INTRUDE aw
 load-unit leg force, claiming the actuators again and again. While the controller commands, the
 second source is refused, its commands are rejected and counted (RigState, /diagnostics) and move
 nothing; the controller killed, its claim lapses with the command watchdog and the second source
-takes over and is obeyed; its release frees the actuators.
+takes over and is obeyed; its release frees the actuators. (That its LoadCommands move nothing is
+asserted on the simulated drives themselves in test_driver_node: RigState has no load-unit mode yet.)
 
 Tolerance: HOLD 0.5 mm, the no-jump bound of the integration tests (the intruder's offset is 3 mm)."""
 from __future__ import annotations
@@ -60,7 +61,6 @@ def test_two_publishers_only_the_authority_is_obeyed_and_a_dead_holder_lapses(pr
         q0 = np.array(rig_states[-1].actuator_positions)
         target = q0 + np.array([INTRUDE, 0.0, 0.0])
         rejected0 = rig_states[-1].commands_rejected_authority
-        mode0 = rig_states[-1].load_unit_mode
         intruder = start_process(python_module(
             "support.command_source", "--client-id", INTRUDER,
             "--resources", str(CommandAuthority.Request.RESOURCE_ACTUATORS),
@@ -69,7 +69,6 @@ def test_two_publishers_only_the_authority_is_obeyed_and_a_dead_holder_lapses(pr
 
         def rejected() -> bool:
             worst[0] = max(worst[0], float(np.max(np.abs(np.array(rig_states[-1].actuator_positions) - q0))))
-            assert rig_states[-1].load_unit_mode == mode0
             return rig_states[-1].commands_rejected_authority - rejected0 >= REJECTIONS
         probe.wait(rejected, STARTUP_TIMEOUT, f"{REJECTIONS} of the second source's commands rejected")
         print(f"second source: {rig_states[-1].commands_rejected_authority - rejected0} commands rejected, "
@@ -86,7 +85,6 @@ def test_two_publishers_only_the_authority_is_obeyed_and_a_dead_holder_lapses(pr
         probe.wait(lambda: rig_states[-1].command_authority == INTRUDER, STARTUP_TIMEOUT, "the second source's claim")
         probe.wait(lambda: abs(rig_states[-1].actuator_positions[0] - target[0]) < 1e-4, STARTUP_TIMEOUT,
                    "leg 1 at the second source's target")
-        assert rig_states[-1].load_unit_mode == mode0                    # it never held the load unit
         stop_process(intruder)                                           # SIGINT: it releases
         assert "released: success=True" in log.read_text(), log.read_text()
         probe.wait(lambda: rig_states[-1].command_authority == "", STARTUP_TIMEOUT, "the actuators free")
