@@ -36,3 +36,5 @@
     stiffness_estimate_min_excitation: 5.0e-4     # [rad] rms pose excursion for a valid estimate
     stiffness_estimate_min_samples: 30            # block means
     stiffness_estimate_average_samples: 10        # RigStates per block mean (angle sensor noise)
+    authority_retry_period: 0.5 # [s] a refused or unanswered claim of the actuators' command authority is retried after this
+    release_timeout: 1.0        # [s] on shutdown, wait this long for the driver to confirm the release of the authority
