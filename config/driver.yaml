@@ -51,3 +51,14 @@ ros:
   rig_state_rate: 100.0
   diagnostics_rate: 2.0         # [Hz] /diagnostics
   stale_sensor_age: 0.01        # [s] sensor feedback older than this is reported WARN on /diagnostics
+
+soft_limits:
+  # Motion that would take a quantity beyond its soft limit further is not made (driver.soft_limits);
+  # motion back toward the admissible side always is. The hard faults above stay for what this margin
+  # cannot stop (dynamics between cycles, model error). Fractions of the rig.yaml limits, in (0, 1].
+  force_fraction: 0.9           # [-] of the 500 N VSM leg-force limit
+  pressure_fraction: 0.9        # [-] of the 10 bar (absolute) chamber pressure limit
+  load_force_fraction: 0.9      # [-] of the load unit's leg-force limit
+  pose_margin: 0.01             # [rad] kept inside the work range (load-unit targets)
+  recovery_velocity: 0.0004     # [m/s] setpoint rate for start_time after every enable and while recovering
+  start_time: 1.0               # [s] slow start after activate / recover (<= 0.4 mm in the first second)

@@ -1,12 +1,17 @@
 """Measured-value limits enforced by the driver against the simulated rig: 500 N leg force,
 10 bar chamber pressure (spring model on the measured force), actuator position range. Each ends
-in FAULT with the reason, every drive quick-stopped and then switched off, nothing moving."""
+in FAULT with the reason, every drive quick-stopped and then switched off, nothing moving.
+The hard faults are what is left when the soft limits (driver.soft_limits) cannot stop a motion:
+the fault tests run with the soft limits off (soft=None), so that the command reaches the limit;
+with them on, the same command stops below it (test_soft_limit_stops_the_force_below_500_n)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from vsm_control.canbus import cia402
+from dataclasses import replace
+
 from vsm_control.driver.safety import CommandRejected, load_safety_limits
 
 from support.driver_harness import rig_and_driver
@@ -27,8 +32,13 @@ def _assert_safe_state(h):
         h.cycle.command_actuators(valid)
 
 
+def _hard_only(limits=None):
+    """The limits without the soft limits: only the hard faults stand between a command and 500 N."""
+    return replace(load_safety_limits() if limits is None else limits, soft=None)
+
+
 def test_leg_force_limit_500_n():
-    with rig_and_driver() as h:
+    with rig_and_driver(limits=_hard_only()) as h:
         law = h.limits.params.laws[0]
         q0 = h.measured().actuator_positions.copy()
         # Extending actuator 1 against the locked end-effector compresses spring 1 (q_f < 0, F > 0).
@@ -44,7 +54,7 @@ def test_leg_force_limit_500_n():
 
 def test_chamber_pressure_limit_from_the_spring_model():
     params = load_safety_limits().params.derive({"limits": {"max_chamber_pressure": 4.0e5}})
-    limits = load_safety_limits(params=params)
+    limits = _hard_only(load_safety_limits(params=params))
     law = params.laws[1]
     q_lo, _ = law.deflection_for_pressure(4.0e5)          # chamber a at 4 bar
     with rig_and_driver(limits=limits) as h:
@@ -57,6 +67,38 @@ def test_chamber_pressure_limit_from_the_spring_model():
         f = h.measured().leg_forces[1]
         assert law.force(q_lo) - 15.0 < f < 500.0
         _assert_safe_state(h)
+
+
+def test_soft_limit_stops_the_force_below_500_n():
+    """The command of test_leg_force_limit_500_n with the soft limits on: the spindle stops where the
+    spring model predicts 450 N (0.9 x 500 N), the driver stays RUNNING and says which leg is held."""
+    with rig_and_driver() as h:
+        law = h.limits.params.laws[0]
+        q0 = h.measured().actuator_positions.copy()
+        target = q0 + np.array([-law.deflection(550.0), 0.0, 0.0])
+        peak = [0.0]
+
+        def clamped():
+            peak[0] = max(peak[0], abs(float(h.model.leg_forces[0])))
+            return "vsm_leg_1 force" in h.cycle.snapshot().soft_clamps
+        h.command_toward(target, clamped, "the soft limit holding leg 1")
+        for _ in range(50):                   # keep commanding: it stays held
+            h.cycle.command_actuators(target)
+            h.wait_cycles(2)
+            peak[0] = max(peak[0], abs(float(h.model.leg_forces[0])))
+        assert h.cycle.state == "RUNNING", h.cycle.fault_reason
+        f = h.measured().leg_forces[0]
+        # one rate-limited step (0.05 m/s x cycle) of the 450 N soft limit, plus the sensor noise
+        step = 0.05 * h.cfg.cycle_period * abs(law.rate(law.deflection(450.0)))
+        assert 450.0 - step - 5.0 < f < 450.0 + 5.0
+        assert peak[0] < 450.0 + step + 5.0                   # the model's true force
+        # short of the target: at least half the stroke between 450 N and 550 N (stiff near the stop)
+        assert h.model.actuator_positions[0] < target[0] - 0.5 * abs(law.deflection(550.0) - law.deflection(450.0))
+        snap = h.cycle.snapshot()
+        assert "vsm_leg_1 force" in snap.soft_clamps and "450" in snap.soft_reason
+        # the way back is free
+        h.command_toward(q0, lambda: abs(h.measured().actuator_positions[0] - q0[0]) < 2e-4, "back to q0")
+        assert h.cycle.state == "RUNNING"
 
 
 def test_measured_actuator_position_outside_the_stroke_faults():

@@ -134,6 +134,13 @@ def rig_and_driver(enable: bool = True, limits: SafetyLimits | None = None, mode
     session = None
     try:
         session = bring_up(cfg, limits, configure=configure, start=start_cycle, enable=enable, home=home)
+        # After every enable the driver moves slowly for soft_limits.start_time (driver.limit_guard);
+        # the harness hands over a rig at full speed (the slow start has its own tests).
+        cycle = session.cycle
+        if cycle is not None and enable:
+            deadline = time.monotonic() + 10.0
+            while cycle.guard.slow(cycle.clock()) and time.monotonic() < deadline:
+                cycle.wait_cycles(10, 1.0)
         yield Harness(cfg, limits, rig, model, faults, session.bus, session.cycle)
     finally:
         if session is not None:

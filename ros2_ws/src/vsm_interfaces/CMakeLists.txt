@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RigState.msg"
   "msg/ControllerState.msg"
   "msg/StiffnessEstimate.msg"
+  "msg/SimTruth.msg"
   "srv/SolveInverse.srv"
   "srv/InjectFault.srv"
   "srv/Tare.srv"

@@ -34,3 +34,6 @@ uint8 load_unit_mode                # LOAD_UNIT_*
 bool[5] homed                       # per drive (3 VSM, 2 load unit): its position is referenced (homed, or an absolute encoder)
 string command_authority            # the source that holds the actuators' command authority ('' = none)
 uint32 commands_rejected            # commands refused since activate (malformed, stale, beyond a limit, not the authority)
+string[] soft_limit_clamped         # quantities the driver's soft limits hold now ('vsm_leg_2 force', 'vsm_leg_1 pressure', 'load_leg_1 force', 'pose roll'); empty: none
+string soft_limit_reason            # the same with the predicted value and the soft limit
+uint32 soft_limit_cycles            # cycles in which a soft limit stopped a motion, since the driver started

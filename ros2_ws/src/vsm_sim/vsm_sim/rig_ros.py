@@ -7,6 +7,7 @@ Node `vsm_sim_rig`:
   srv vsm_sim/set_fixture (vsm_interfaces/SetFixture): the workshop fixtures of commissioning (vented
       springs, detached control unit, pinned ankle) on the rig model (SimRig.set_fixture; the dynamic
       model has them, the quasi-static one answers success=False).
+  pub vsm_sim/true_state (vsm_interfaces/SimTruth): the model's true state for tests (vsm_sim.true_state).
 The rig's CAN side is unaffected by this node; the driver sees the faults and fixtures only on the bus.
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from vsm_interfaces.srv import InjectFault, SetFixture
 
 from .fault_requests import FaultRequest, FaultRequestError, channel_full_scales, max_error_frames, validate_request
 from .faults import FaultInjector
+from .true_state import attach_true_state
 
 DEFAULT_EMCY = 0x2310   # continuous overcurrent
 INJECT_FAULT_SERVICE = "vsm_sim/inject_fault"
@@ -38,6 +40,7 @@ class RigFaultService(Node):
                             node_ids=[d.node_id for d in rig.devices], max_error_frames=max_error_frames())
         self.create_service(InjectFault, INJECT_FAULT_SERVICE, self._on_inject)
         self.create_service(SetFixture, SET_FIXTURE_SERVICE, self._on_set_fixture)
+        self.truth = attach_true_state(self, rig)
 
     def _on_set_fixture(self, request, response):
         """Set the three fixture flags at once (each stays until set false); a model without fixtures

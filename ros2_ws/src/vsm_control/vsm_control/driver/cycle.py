@@ -38,6 +38,7 @@ from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, to_counts
 from .commissioning import CommissioningSteps
 from .corrections import SensorCorrection
 from .cycle_stats import TimingSamples
+from .limit_guard import LimitGuard
 from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fault
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
 from .ramps import ramp_load, ramp_vsm
@@ -70,6 +71,7 @@ class DriverCycle(CommissioningSteps):
         self.clock = clock
         self.period = self.cfg.cycle_period if cycle_period is None else cycle_period
         self.monitor = FeedbackMonitor(limits)
+        self.guard = LimitGuard(limits)            # soft limits and slow start (driver.limit_guard)
         self._lock = threading.RLock()
         self._state = S.IDLE
         self._state_changed = threading.Condition(self._lock)
@@ -254,6 +256,10 @@ class DriverCycle(CommissioningSteps):
         self._check_age(age)
         pose = None if self._measurement is None else self._measurement.pose
         target = validate_load_command(self.limits, mode, torque, leg_targets, pose)
+        q_a = None if self._measurement is None else self._measurement.actuator_positions
+        problem = self.guard.check_load(target, q_a, pose)
+        if problem:
+            raise CommandRejected(problem)
         with self._lock:
             if self._state != S.RUNNING:
                 raise CommandRejected(self._not_running_reason())
@@ -319,7 +325,9 @@ class DriverCycle(CommissioningSteps):
                 error_frames_recent=self.bus.errors.recent(now), error_frames_total=self.bus.errors.total,
                 send_errors=self.bus.errors.send_errors,
                 bus_load=self.bus.load.load_fraction if self.bus.load else math.nan,
-                warnings=self._warnings, homed=tuple(self.referenced))
+                warnings=self._warnings, homed=tuple(self.referenced),
+                soft_clamps=tuple(f"{c.what} {c.quantity}" for c in self.guard.clamps),
+                soft_reason=self.guard.describe(), soft_clamp_cycles=self.guard.clamp_cycles)
 
     # ---- state helpers (lock held) ------------------------------------------------------------
     def _apply(self, event: Event) -> None:
@@ -550,9 +558,14 @@ class DriverCycle(CommissioningSteps):
         state = self._state
         warnings: list[str] = []
         if state == S.RUNNING:
+            old_vsm, old_load = [c.setpoint for c in self._vsm], [c.setpoint for c in self._load]
             self.holding = ramp_vsm(self._vsm, self._goal, self._goal_velocity, now - self._goal_time,
                                     self.limits, self.period, warnings)
             ramp_load(self._load, self._load_target, self.limits, self.period, warnings)
+            self.guard.apply(now, self.period, self._vsm, self._load, old_vsm, old_load, self._measurement,
+                             self._load_target.mode)
+            if self.guard.clamps:
+                warnings.append("soft limit: " + self.guard.describe())
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)
         elif state in (S.ENABLING, S.RECOVERING) and not all(c.stamp > self._phase_start for c in self._ctl):
             # Decide only on drive states reported after the request (not on a TPDO from before it).
@@ -571,6 +584,10 @@ class DriverCycle(CommissioningSteps):
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)
             if all(c.state == cia402.OPERATION_ENABLED for c in self._ctl):
                 self.holding = True
+                self.guard.enabled(now)
+                logger.info("drives enabled at their measured positions; load unit in position hold "
+                            "(LoadCommand MODE_OFF) until a LoadCommand says otherwise; slow start for %g s",
+                            self.limits.soft.start_time if self.limits.soft else 0.0)
                 self._apply(Event.DRIVES_ENABLED)
         elif state == S.HOMING:
             self._step_homing(now)

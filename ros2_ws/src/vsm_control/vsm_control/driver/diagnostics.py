@@ -46,6 +46,9 @@ def build_diagnostics(snap: CycleSnapshot, cfg: BusConfig, load: BusLoad | None,
             ("error_frames_recent", snap.error_frames_recent), ("error_frames_total", snap.error_frames_total),
             ("send_errors", snap.send_errors), ("holding", snap.holding),
             ("commands_rejected", rejected), ("last_rejected", last_rejected),
+            ("soft_limit_clamped", ", ".join(snap.soft_clamps) or "none"),
+            ("soft_limit_reason", snap.soft_reason), ("soft_limit_cycles", snap.soft_clamp_cycles),
+            ("load_unit_mode", snap.load_mode),
             ("warnings", "; ".join(reasons))])
     for d in snap.drives:
         hb_ok = d.heartbeat_age <= cfg.heartbeat_timeout

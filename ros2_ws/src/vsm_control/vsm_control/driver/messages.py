@@ -21,7 +21,10 @@ from .states import DriverState
 JOINT_NAMES = ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]     # urdf/vsm_rig.urdf
 NAN3 = [math.nan] * 3
 NAN2 = [math.nan] * 2
-WARN_COMPLETE_FRACTION = 0.99      # below this share of complete cycles the bus state is WARNING
+WARN_COMPLETE_FRACTION = 0.99
+#: LoadTarget.mode -> RigState.load_unit_mode (a torque command becomes leg forces: LEG_FORCE)
+LOAD_UNIT_MODES = {"hold": RigState.LOAD_UNIT_HOLD, "position": RigState.LOAD_UNIT_LEG_POSITION,
+                   "force": RigState.LOAD_UNIT_LEG_FORCE}      # below this share of complete cycles the bus state is WARNING
 
 
 def bus_warnings(snap: CycleSnapshot) -> list[str]:
@@ -89,4 +92,8 @@ def build_rig_state(snap: CycleSnapshot, stamp, msg: RigState | None = None) -> 
     msg.cycle_counter = snap.cycle_counter
     msg.cycle_complete_fraction = float(snap.complete_fraction)
     msg.homed = list(snap.homed) if len(snap.homed) == len(msg.homed) else [False] * len(msg.homed)
+    msg.load_unit_mode = LOAD_UNIT_MODES.get(snap.load_mode, RigState.LOAD_UNIT_HOLD)
+    msg.soft_limit_clamped = list(snap.soft_clamps)
+    msg.soft_limit_reason = snap.soft_reason
+    msg.soft_limit_cycles = int(snap.soft_clamp_cycles)
     return msg

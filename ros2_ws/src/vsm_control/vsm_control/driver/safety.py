@@ -33,6 +33,7 @@ from vsm_control.model import kinematics
 from vsm_control.model.params import VSMParams, load_params
 
 from .plausibility import SpringCrossCheck
+from .soft_limits import SoftLimitConfig, load_soft_limit_config
 
 DRIVER_CONFIG_FILE = "driver.yaml"
 PA_PER_BAR = 1e5
@@ -91,6 +92,8 @@ class SafetyLimits:
     tare_max_samples: int = 20000       # largest Tare request
     tare_max_force_std: float = 5.0     # [N] a noisier force channel: the rig is not at rest, tare refused
     tare_max_angle_std: float = 0.002   # [rad]
+    #: soft limits (driver.soft_limits: config/driver.yaml soft_limits); None: only the hard faults
+    soft: SoftLimitConfig | None = None
 
     @property
     def vsm_position_limits(self) -> list[tuple[float, float]]:
@@ -144,6 +147,7 @@ def load_safety_limits(driver_config: str | Path | None = None,
         tare_max_samples=section_integer(tare, "max_samples", "tare", lo=2),
         tare_max_force_std=section_number(tare, "max_force_std", "tare", positive=True),
         tare_max_angle_std=section_number(tare, "max_angle_std", "tare", positive=True),
+        soft=load_soft_limit_config(path),
     )
 
 

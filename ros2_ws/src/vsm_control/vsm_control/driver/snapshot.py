@@ -53,3 +53,6 @@ class CycleSnapshot:
     bus_load: float
     warnings: tuple[str, ...] = ()
     homed: tuple[bool, ...] = ()          # per drive: its position is referenced (absolute, or homed)
+    soft_clamps: tuple[str, ...] = ()     # what the soft limits hold now: 'vsm_leg_2 force', 'pose roll', ...
+    soft_reason: str = ""                 # the same with the predicted values and limits
+    soft_clamp_cycles: int = 0            # cycles with a soft-limit clamp since the driver started

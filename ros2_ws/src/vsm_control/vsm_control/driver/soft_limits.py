@@ -1,0 +1,262 @@
+"""Soft limits: the driver stops motion that would take a leg force, a chamber pressure or the pose
+beyond a margin below the rig's structural limits (thesis 5.1: 500 N, 10 bar, work range), instead of
+faulting after the fact. Plain Python, no ROS; called by the cycle (driver.ramps) every RUNNING cycle
+and by the command checks (driver.safety) on arrival.
+
+Prediction (spring model at the measured pose x, thesis eq. 3.3, 3.4, 3.15-3.17):
+  VSM leg i at actuator target q_a,i:  F_i = F_i(|d_i(x)| - q_a,i) + (F_meas,i - F_i(|d_i(x)| - q_meas,i))
+      (the model's change from the measured actuator position, on top of the measured force: the
+      measurement carries what the model lacks, seal friction, calibration residuals);
+  chamber pressure: each law's pressures are monotonic in q_f, so "both chambers <= p_soft" is a
+      force interval [F_p,lo, F_p,hi] per leg, computed once;
+  load unit holding the pose (hold / leg position): it reacts the VSM torque at static equilibrium,
+      J†ᵀ F + J_luᵀ f_lu = 0 (thesis eq. 3.12), f_lu = -J_lu⁻ᵀ J†ᵀ F, again on top of the measurement;
+  load unit in force control: the pose follows the equilibrium J†(x)ᵀ F(l(x) - q_a) = -J_lu(x)ᵀ f_lu
+      (vsm_control.model.quasistatic.solve_forward), checked when the command arrives.
+Rule: a step is taken only if every quantity stays within its soft limit or does not grow (a step
+that reduces an excess is always allowed: the rig can always move back out of a limit).
+The soft limits are config/driver.yaml soft_limits (fractions of the rig.yaml limits, validated).
+Units SI (m, N, Pa, rad); legs 0..2 = thesis legs 1..3; load-unit legs 0..1.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vsm_control.config import ConfigError, config_path, load_yaml, require, section_number
+from vsm_control.model import kinematics
+from vsm_control.model.kinematics import leg_geometry_scalar
+
+EPS_FORCE = 1e-6        # [N] an "increase" smaller than this is rounding, not motion toward a limit
+
+
+@dataclass(frozen=True)
+class SoftLimitConfig:
+    force_fraction: float           # [-] of max_leg_force (VSM legs)
+    pressure_fraction: float        # [-] of max_chamber_pressure (absolute)
+    load_force_fraction: float      # [-] of the load unit's max_leg_force
+    pose_margin: float              # [rad] kept inside the work range
+    recovery_velocity: float        # [m/s] VSM / load-unit setpoint rate while moving out of a limit
+    start_time: float = 1.0         # [s] after every enable the setpoints move at recovery_velocity
+
+
+def _fraction(section, key: str) -> float:
+    v = section_number(section, key, "soft_limits", positive=True)
+    if v > 1.0:
+        raise ConfigError(f"soft_limits.{key}: {v:g} must be in (0, 1] (a fraction of the rig limit)")
+    return v
+
+
+def load_soft_limit_config(driver_config: str | Path | None = None) -> SoftLimitConfig:
+    """config/driver.yaml soft_limits, every value checked (ConfigError with the key)."""
+    path = Path(driver_config) if driver_config is not None else config_path("driver.yaml")
+    sec = require(load_yaml(path), "soft_limits", str(path))
+    return SoftLimitConfig(
+        force_fraction=_fraction(sec, "force_fraction"),
+        pressure_fraction=_fraction(sec, "pressure_fraction"),
+        load_force_fraction=_fraction(sec, "load_force_fraction"),
+        pose_margin=section_number(sec, "pose_margin", "soft_limits", nonneg=True),
+        recovery_velocity=section_number(sec, "recovery_velocity", "soft_limits", positive=True),
+        start_time=section_number(sec, "start_time", "soft_limits", nonneg=True))
+
+
+@dataclass
+class Clamp:
+    """One quantity the soft limits stopped: e.g. ('vsm_leg_2', 'force', 452.1, 450.0)."""
+
+    what: str                       # 'vsm_leg_N' / 'load_leg_N' / 'pose'
+    quantity: str                   # 'force' [N], 'pressure' [Pa], 'pitch' / 'roll' [rad]
+    value: float                    # the predicted value that was refused
+    limit: float                    # the soft limit
+
+    def text(self) -> str:
+        unit = {"force": "N", "pressure": "bar"}.get(self.quantity, "rad")
+        scale = 1e-5 if self.quantity == "pressure" else 1.0
+        return (f"{self.what} {self.quantity} {self.value * scale:.4g} {unit} held at the soft limit "
+                f"{self.limit * scale:.4g} {unit}")
+
+
+class SoftLimits:
+    """The soft-limit checks of one rig (module docstring)."""
+
+    def __init__(self, limits, cfg: SoftLimitConfig):
+        self.limits, self.cfg = limits, cfg
+        p = limits.params
+        self.params = p
+        self.laws = p.laws
+        self.load_unit = p.load_unit
+        self.force_soft = cfg.force_fraction * limits.max_leg_force
+        self.pressure_soft = cfg.pressure_fraction * limits.max_chamber_pressure
+        self.load_force_soft = cfg.load_force_fraction * limits.load_max_force
+        # pressure soft limit as a force interval per leg (F decreasing in q_f, pressures monotonic)
+        self.pressure_force_range = []
+        for law in self.laws:
+            q_lo, q_hi = law.deflection_for_pressure(self.pressure_soft)
+            self.pressure_force_range.append((law.force(q_hi), law.force(q_lo)))
+        self.pose_soft = [(lo + cfg.pose_margin, hi - cfg.pose_margin)
+                          for lo, hi in (limits.pitch_range, limits.roll_range)]
+
+    # ---- scalar pieces -------------------------------------------------------------------------
+    def model_force(self, leg: int, length: float, q_a: float) -> float:
+        """F_i(l_i - q_a,i) [N], eq. 3.16; +-inf beyond the chamber range (piston on its stop)."""
+        law = self.laws[leg]
+        q = length - q_a
+        return law.force(q) if -law.d_a < q < law.d_b else math.copysign(math.inf, -q)
+
+    def excess(self, leg: int, force: float) -> tuple[float, float]:
+        """(force excess [N], pressure excess as force [N]) of VSM leg `leg` at `force`: > 0 beyond."""
+        lo, hi = self.pressure_force_range[leg]
+        return abs(force) - self.force_soft, max(lo - force, force - hi)
+
+    def pressure_at(self, leg: int, force: float) -> float:
+        """Higher chamber pressure [Pa] at leg force `force` (eq. 3.15 at the deflection of eq. 3.16)."""
+        law = self.laws[leg]
+        if not math.isfinite(force):
+            return math.inf
+        return max(law.pressures(law.deflection(force)))
+
+    def _reaction(self, pose):
+        """A (2,3): load-unit leg forces reacting VSM leg forces at `pose`, f_lu = A F (module docstring)."""
+        _, jac, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
+        _, jlu, _ = leg_geometry_scalar(self.load_unit, float(pose[0]), float(pose[1]), second_order=False)
+        return -np.linalg.solve(np.array(jlu, dtype=float).T, np.array(jac, dtype=float).T)
+
+    # ---- VSM targets -------------------------------------------------------------------------
+    def step_vsm(self, pose, measured_q, measured_f, measured_f_lu, old, new, load_holds_pose: bool,
+                 clamps: list) -> list[float]:
+        """Setpoints (3,) [m] of this cycle: each leg's step from `old` to `new` is taken only if it
+        does not take its predicted force or pressure, or (load unit holding the pose) a load-unit
+        leg force, beyond its soft limit further than `old` does (module docstring). Refused steps
+        keep `old` and append a Clamp."""
+        lengths, _, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
+        bias = [float(measured_f[i]) - self.model_force(i, lengths[i], float(measured_q[i])) for i in range(3)]
+        if not all(math.isfinite(b) for b in bias):
+            return list(old)                     # the model cannot place a leg: no motion (the fault follows)
+
+        def force(i, q):
+            return self.model_force(i, lengths[i], q) + bias[i]
+
+        out = [float(v) for v in old]
+        forces = [force(i, out[i]) for i in range(3)]
+        reaction = self._reaction(pose) if load_holds_pose else None
+        f_meas = np.asarray(measured_f, dtype=float)
+        for i in range(3):
+            if new[i] == out[i]:
+                continue
+            f_new = force(i, float(new[i]))
+            e_old, e_new = self.excess(i, forces[i]), self.excess(i, f_new)
+            refused = None
+            for k, name in enumerate(("force", "pressure")):
+                if e_new[k] > 0.0 and e_new[k] > e_old[k] + EPS_FORCE:
+                    value = abs(f_new) if name == "force" else self.pressure_at(i, f_new)
+                    limit = self.force_soft if name == "force" else self.pressure_soft
+                    refused = Clamp(f"vsm_leg_{i + 1}", name, value, limit)
+                    break
+            if refused is None and reaction is not None:
+                trial = list(forces)
+                trial[i] = f_new
+                lu_old = np.asarray(measured_f_lu, dtype=float) + reaction @ (np.array(forces) - f_meas)
+                lu_new = np.asarray(measured_f_lu, dtype=float) + reaction @ (np.array(trial) - f_meas)
+                for j in range(2):
+                    ex_new, ex_old = abs(lu_new[j]) - self.load_force_soft, abs(lu_old[j]) - self.load_force_soft
+                    if ex_new > 0.0 and ex_new > ex_old + EPS_FORCE:
+                        refused = Clamp(f"load_leg_{j + 1}", "force", abs(float(lu_new[j])), self.load_force_soft)
+                        break
+            if refused is not None:
+                clamps.append(refused)
+                continue
+            out[i] = float(new[i])
+            forces[i] = f_new
+        return out
+
+    # ---- load-unit targets ---------------------------------------------------------------------
+    def pose_excess(self, pose) -> list[float]:
+        """Per axis (pitch, roll): how far [rad] `pose` is beyond the soft work range (> 0: beyond)."""
+        return [max(lo - float(x), float(x) - hi) for x, (lo, hi) in zip(pose, self.pose_soft)]
+
+    def _state_excess(self, pose, q_a, f_lu):
+        """Clamps-to-be of a static state: VSM forces F(l(x) - q_a) (absolute model), the load-unit
+        forces f_lu and the pose; returns [(Clamp, excess)] of the quantities beyond their soft limit."""
+        lengths, _, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
+        out = []
+        for i in range(3):
+            f = self.model_force(i, lengths[i], float(q_a[i]))
+            ef, ep = self.excess(i, f)
+            if ef > 0:
+                out.append((Clamp(f"vsm_leg_{i + 1}", "force", abs(f), self.force_soft), ef))
+            if ep > 0:
+                out.append((Clamp(f"vsm_leg_{i + 1}", "pressure", self.pressure_at(i, f), self.pressure_soft), ep))
+        for j, f in enumerate(f_lu):
+            e = abs(float(f)) - self.load_force_soft
+            if e > 0:
+                out.append((Clamp(f"load_leg_{j + 1}", "force", abs(float(f)), self.load_force_soft), e))
+        for k, e in enumerate(self.pose_excess(pose)):
+            if e > 0:
+                out.append((Clamp("pose", ("pitch", "roll")[k], float(pose[k]),
+                                  self.pose_soft[k][1] if pose[k] > 0 else self.pose_soft[k][0]), e))
+        return out
+
+    def held_state(self, lengths_lu, q_a, pose_guess):
+        """(pose, f_lu) when the load unit holds leg lengths `lengths_lu` [m] (rigid legs, eq. 3.3)
+        with the VSM at actuator positions q_a [m]: the load unit reacts the VSM torque."""
+        pose = kinematics.load_unit_forward(self.load_unit, np.asarray(lengths_lu, dtype=float), x0=pose_guess)
+        lengths, _, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
+        forces = np.array([self.model_force(i, lengths[i], float(q_a[i])) for i in range(3)])
+        f_lu = self._reaction(pose) @ forces if np.all(np.isfinite(forces)) else np.full(2, math.inf)
+        return pose, f_lu
+
+    def check_load_position(self, target, q_a, pose) -> Clamp | None:
+        """A leg-position target [m] (command time): the pose it gives and the forces there must be
+        inside the soft limits (first violation as a Clamp, else None)."""
+        try:
+            p, f_lu = self.held_state(target, q_a, pose)
+        except (ValueError, np.linalg.LinAlgError, RuntimeError):
+            return Clamp("pose", "pitch", math.nan, math.nan)
+        if not np.all(np.isfinite(p)):
+            return Clamp("pose", "pitch", math.nan, math.nan)
+        bad = self._state_excess(p, q_a, f_lu)
+        return bad[0][0] if bad else None
+
+    def step_load_position(self, measured_lengths, measured_pose, q_a, old, new, clamps: list) -> list[float]:
+        """Load-unit leg-length setpoints (2,) [m] of this cycle: the step from `old` to `new` only if no
+        quantity of the held state (pose, VSM forces, load forces) grows beyond its soft limit."""
+        if all(float(a) == float(b) for a, b in zip(old, new)):
+            return [float(v) for v in old]
+        try:
+            p_old, f_old = self.held_state(old, q_a, measured_pose)
+            p_new, f_new = self.held_state(new, q_a, p_old)
+        except (ValueError, np.linalg.LinAlgError, RuntimeError):
+            clamps.append(Clamp("pose", "pitch", math.nan, math.nan))
+            return [float(v) for v in old]
+        before = {(c.what, c.quantity): e for c, e in self._state_excess(p_old, q_a, f_old)}
+        for c, e in self._state_excess(p_new, q_a, f_new):
+            if e > before.get((c.what, c.quantity), 0.0) + 1e-12:
+                clamps.append(c)
+                return [float(v) for v in old]
+        return [float(v) for v in new]
+
+    def check_load_force(self, f_lu, q_a, pose) -> Clamp | None:
+        """Leg forces [N] the load unit would apply (command time): the equilibrium they lead to
+        (module docstring) must keep the VSM forces, pressures and the pose inside the soft limits."""
+        from vsm_control.model.quasistatic import solve_forward
+        f_lu = np.asarray(f_lu, dtype=float)
+        x = np.asarray(pose, dtype=float)
+        try:
+            for _ in range(3):      # J_lu depends on the pose: a short fixed-point iteration
+                _, jlu, _ = leg_geometry_scalar(self.load_unit, float(x[0]), float(x[1]), second_order=False)
+                torque = -(np.array(jlu, dtype=float).T @ f_lu)
+                res = solve_forward(self.params, q_a, external_torque=torque, x0=x)
+                x_new = np.array(res.pose, dtype=float)
+                if not np.all(np.isfinite(x_new)):
+                    return Clamp("pose", "pitch", math.nan, math.nan)
+                done = np.max(np.abs(x_new - x)) < 1e-6
+                x = x_new
+                if done:
+                    break
+        except (ValueError, np.linalg.LinAlgError, RuntimeError, ArithmeticError):
+            return Clamp("pose", "pitch", math.nan, math.nan)
+        bad = self._state_excess(x, q_a, f_lu)
+        return bad[0][0] if bad else None
