@@ -6,6 +6,8 @@ the fault tests run with the soft limits off (soft=None), so that the command re
 with them on, the same command stops below it (test_soft_limit_stops_the_force_below_500_n)."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -109,3 +111,43 @@ def test_measured_actuator_position_outside_the_stroke_faults():
         reason = h.wait_fault()
         assert "leg 3 actuator position" in reason and "outside" in reason
         _assert_safe_state(h)
+
+
+def test_recover_from_a_force_fault_moves_out_slowly_and_only_toward_the_admissible_side():
+    """A force fault the soft limits did not stop (they are switched off while leg 1 is driven into
+    it): recover is accepted while the force is still beyond 500 N (limit recovery), the spindle
+    then refuses to move toward more force, moves back at recovery_velocity, and once inside every
+    limit the driver runs normally again."""
+    with rig_and_driver() as h:
+        from vsm_control.driver.soft_limits import SoftLimits
+        law = h.limits.params.laws[0]
+        soft = h.cycle.guard.soft
+        h.cycle.guard.soft = None
+        q0 = h.measured().actuator_positions.copy()
+        target = q0 + np.array([-law.deflection(550.0), 0.0, 0.0])
+        h.command_toward(target, lambda: h.cycle.state == "FAULT", "force fault")
+        assert "leg 1 force" in h.cycle.fault_reason
+        h.cycle.guard.soft = soft
+        h.wait_until(lambda: all(s in (cia402.SWITCH_ON_DISABLED, cia402.FAULT) for s in h.sim_states()),
+                     what="drives switched off")
+        f_fault = h.measured().leg_forces[0]
+        assert f_fault > 500.0
+        message = h.cycle.recover()
+        assert "leg 1 force" in message and h.cycle.state == "RUNNING"
+        assert h.cycle.guard.recovery_baseline            # in limit recovery
+        at = h.model.actuator_positions.copy()
+        for _ in range(100):                              # toward more force: refused
+            h.cycle.command_actuators(np.clip(at + [0.002, 0, 0], h.limits.actuator_min, h.limits.actuator_max))
+            h.wait_cycles(2)
+        assert h.cycle.state == "RUNNING", h.cycle.fault_reason
+        assert h.model.actuator_positions[0] <= at[0] + 2e-6
+        # back toward less force: slowly (recovery_velocity), until inside the limit
+        t0, x0 = time.monotonic(), h.model.actuator_positions[0]
+        h.command_toward(q0, lambda: not h.cycle.guard.recovery_baseline, "limit recovery finished")
+        dt, dx = time.monotonic() - t0, x0 - h.model.actuator_positions[0]
+        assert h.measured().leg_forces[0] <= 500.0 + 1.0
+        assert 0.0 < dx <= h.limits.soft.recovery_velocity * dt + 2e-5
+        # normal operation: full speed again
+        h.command_toward(q0, lambda: abs(h.measured().actuator_positions[0] - q0[0]) < 2e-4, "back to q0",
+                         timeout=30.0)
+        assert h.cycle.state == "RUNNING"

@@ -38,7 +38,7 @@ from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, to_counts
 from .commissioning import CommissioningSteps
 from .corrections import SensorCorrection
 from .cycle_stats import TimingSamples
-from .limit_guard import LimitGuard
+from .limit_guard import LimitGuard, limit_excess
 from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fault
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
 from .ramps import ramp_load, ramp_vsm
@@ -165,6 +165,7 @@ class DriverCycle(CommissioningSteps):
             if self._state in (S.HOMING, S.TARE):
                 raise DriverFault(f"driver in {self._state}: finish it first")
             self._check_referenced()
+            self.guard.end_limit_recovery()
             self._begin_enable(Event.ENABLE)
         self._wait_for((S.RUNNING,), timeout, "enable")
 
@@ -228,6 +229,12 @@ class DriverCycle(CommissioningSteps):
             if problem:
                 raise DriverFault(f"cannot recover: {problem}")
             previous = self.fault_reason
+            beyond = self._measurement is not None and FeedbackMonitor(self.limits).check(
+                self._measurement, self.referenced)
+            if beyond and self._limit_recoverable(beyond):
+                self.guard.begin_limit_recovery(beyond, self._measurement)
+            else:
+                self.guard.end_limit_recovery()
             for dev in self.bus.devices:
                 dev.emcy.clear()
             self.bus.errors.clear()
@@ -404,6 +411,11 @@ class DriverCycle(CommissioningSteps):
             except Exception:  # a listener must not break the cycle
                 logger.exception("fault listener failed")
 
+    def _limit_recoverable(self, problem: str) -> bool:
+        """A measured limit (not a sensor fault) that limit recovery may move out of (driver.limit_guard)."""
+        return (self.guard.soft is not None and "implausible" not in problem and "non-finite" not in problem
+                and bool(limit_excess(self.limits, self._measurement)))
+
     def _recover_blocker(self) -> str:
         now = self.clock()
         for dev in self.bus.devices:
@@ -425,7 +437,7 @@ class DriverCycle(CommissioningSteps):
             return stale
         if self._measurement is not None:
             problem = FeedbackMonitor(self.limits).check(self._measurement, self.referenced)
-            if problem and "implausible" not in problem:
+            if problem and "implausible" not in problem and not self._limit_recoverable(problem):
                 return problem
         # Every drive must have finished the fault reaction (quick stop, then voltage off) and said
         # so in feedback newer than the fault, or the enable sequence would start on stale states.
@@ -547,8 +559,13 @@ class DriverCycle(CommissioningSteps):
             stale_feedback=self._loss.stale(now), has_measurement=self._measurement is not None)
 
     def _detect_fault(self, now: float, cross_check: bool = True) -> str:
-        return (detect_fault(self._observe(now), self.cfg, self._state)
-                or self.monitor.check(self._measurement, self.referenced, cross_check) or "")
+        reason = detect_fault(self._observe(now), self.cfg, self._state)
+        if reason:
+            return reason
+        reason = self.monitor.check(self._measurement, self.referenced, cross_check) or ""
+        if self.guard.recovery_baseline:
+            reason = self.guard.screen(reason, self._measurement)
+        return reason
 
     def _step_drives(self, target_of: Callable[[DriveCtl], str]) -> None:
         for c in self._ctl:

@@ -4,6 +4,12 @@ slow start after every enable (activate, recover). Plain Python, called with the
   soft limits   each VSM step, and each load-unit leg-position step, is taken only if no predicted
                 quantity grows beyond its soft limit (what was refused: `clamps`, for RigState and
                 /diagnostics);
+  limit recovery after a fault on a measured limit (500 N, 10 bar, spring stroke, actuator stroke, work
+                range), recover() is allowed while the value is still beyond it: the driver then
+                moves at recovery_velocity, only in steps the soft limits admit (toward the
+                admissible side), and faults again only if an excess grows by more than
+                LIMIT_RECOVERY_TOLERANCE (of its unit) over what it was at recover; back inside
+                every hard limit, normal operation resumes (both logged with the reason);
   slow start    for soft_limits.start_time [s] after the drives reach OPERATION ENABLED every
                 setpoint moves at most recovery_velocity [m/s] from where it was (the drive's
                 target was set to its actual position before enabling, driver.cycle): a
@@ -12,11 +18,57 @@ Units SI (m, m/s, s).
 """
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
 from .soft_limits import Clamp, SoftLimits
+
+logger = logging.getLogger(__name__)
+
+#: growth of an excess during limit recovery that faults again: [N] for forces (pressure as force),
+#: [m] positions, [rad] pose (one unit each: the noise of the readings, not a motion)
+LIMIT_RECOVERY_TOLERANCE = {"force": 5.0, "pressure": 5.0, "stroke": 5.0, "position": 2e-4, "pose": 2e-3}
+#: substrings of the FeedbackMonitor reasons that are measured limits (not sensor faults)
+LIMIT_REASONS = ("exceeds", "beyond the", "outside")
+
+
+def limit_excess(limits, m) -> dict:
+    """{(what, kind): excess} of measurement `m` beyond the hard limits (driver.safety.FeedbackMonitor's
+    limits: 500 N + force_margin, 10 bar, spring stroke as force intervals, actuator strokes + margin,
+    work range + pose_margin); only the quantities beyond (excess > 0)."""
+    out = {}
+    f_lim = limits.max_leg_force + limits.force_margin
+    for i, (f, law) in enumerate(zip(m.leg_forces, limits.params.laws)):
+        f = float(f)
+        if abs(f) > f_lim:
+            out[(f"vsm_leg_{i + 1}", "force")] = abs(f) - f_lim
+        q_lo, q_hi = law.deflection_for_pressure(limits.max_chamber_pressure)
+        lo, hi = law.force(q_hi), law.force(q_lo)
+        if not lo <= f <= hi:
+            out[(f"vsm_leg_{i + 1}", "pressure")] = max(lo - f, f - hi)
+        stroke = float(limits.params.limits.spring_strokes[i])
+        lo, hi = law.force(stroke), law.force(-stroke)
+        if not lo <= f <= hi:
+            out[(f"vsm_leg_{i + 1}", "stroke")] = max(lo - f, f - hi)
+    lf = limits.load_max_force + limits.force_margin
+    for j, f in enumerate(m.load_forces):
+        if abs(float(f)) > lf:
+            out[(f"load_leg_{j + 1}", "force")] = abs(float(f)) - lf
+    for i, (q, lo, hi) in enumerate(zip(m.actuator_positions, limits.actuator_min, limits.actuator_max)):
+        e = max(lo - limits.vsm_position_margin - q, q - hi - limits.vsm_position_margin)
+        if e > 0:
+            out[(f"vsm_leg_{i + 1}", "position")] = float(e)
+    for j, (q, lo, hi) in enumerate(zip(m.load_positions, limits.load_min, limits.load_max)):
+        e = max(lo - limits.load_position_margin - q, q - hi - limits.load_position_margin)
+        if e > 0:
+            out[(f"load_leg_{j + 1}", "position")] = float(e)
+    for k, (lo, hi) in enumerate((limits.pitch_range, limits.roll_range)):
+        e = max(lo - limits.pose_margin - m.pose[k], m.pose[k] - hi - limits.pose_margin)
+        if e > 0:
+            out[("pose", ("pitch", "roll")[k])] = float(e)
+    return out
 
 
 class LimitGuard:
@@ -26,13 +78,47 @@ class LimitGuard:
         self.clamps: tuple[Clamp, ...] = ()
         self.clamp_cycles = 0                   # cycles with at least one clamp since start
         self._enabled_at = -math.inf
+        #: limit recovery: the excesses at recover ({} when not recovering)
+        self.recovery_baseline: dict = {}
+        self.recovery_reason = ""
 
     def enabled(self, now: float) -> None:
         """The drives have just been enabled (activate or recover): the slow start begins."""
         self._enabled_at = now
 
     def slow(self, now: float) -> bool:
-        return self.soft is not None and now - self._enabled_at < self.limits.soft.start_time
+        return self.soft is not None and (bool(self.recovery_baseline)
+                                          or now - self._enabled_at < self.limits.soft.start_time)
+
+    # ---- limit recovery --------------------------------------------------------------------------
+    def begin_limit_recovery(self, reason: str, measurement) -> None:
+        self.recovery_baseline = limit_excess(self.limits, measurement) or {("fault", "limit"): 0.0}
+        self.recovery_reason = reason
+        logger.warning("limit recovery: recover while %s; moving out at %g m/s, only toward the admissible "
+                       "side", reason, self.limits.soft.recovery_velocity if self.limits.soft else 0.0)
+
+    def screen(self, reason: str, measurement) -> str:
+        """During limit recovery: `reason` of the feedback monitor is dropped while it is a measured
+        limit whose excess has not grown (see the module docstring); returns the reason to fault on."""
+        if not self.recovery_baseline or measurement is None:
+            return reason
+        now = limit_excess(self.limits, measurement)
+        for key, e in now.items():
+            if e > self.recovery_baseline.get(key, 0.0) + LIMIT_RECOVERY_TOLERANCE.get(key[1], 0.0):
+                return (f"limit recovery: {key[0]} {key[1]} moved further beyond its limit "
+                        f"({e:.4g} over, {self.recovery_baseline.get(key, 0.0):.4g} at recover)")
+        for key in list(self.recovery_baseline):     # an excess that shrinks tightens the bound
+            self.recovery_baseline[key] = min(self.recovery_baseline[key], now.get(key, 0.0))
+        if not now:
+            logger.warning("limit recovery finished: back inside every limit (was: %s)", self.recovery_reason)
+            self.recovery_baseline, self.recovery_reason = {}, ""
+            return reason
+        if reason and any(s in reason for s in LIMIT_REASONS) and "implausible" not in reason:
+            return ""
+        return reason
+
+    def end_limit_recovery(self) -> None:
+        self.recovery_baseline, self.recovery_reason = {}, ""
 
     def apply(self, now: float, dt: float, vsm, load, old_vsm, old_load, measurement, load_mode: str) -> None:
         """Correct the setpoints of the DriveCtl lists `vsm`, `load` (just stepped by driver.ramps
