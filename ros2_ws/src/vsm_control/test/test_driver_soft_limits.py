@@ -217,3 +217,35 @@ def test_guard_refuses_a_load_command_with_the_reason(limits):
     assert "refused" in reason and ("soft limit" in reason or "work range" in reason)
     assert guard.check_load(LoadTarget("hold", None), q, POSE0) == ""
     assert "no measured pose" in guard.check_load(LoadTarget("force", np.zeros(2)), q, [math.nan, 0.0])
+
+
+def test_free_ankle_pose_sensitivity_matches_the_forward_solution(limits, soft):
+    """dx/dq_a = K⁻¹ J†ᵀ diag(k) against central differences of the quasi-static forward solution."""
+    q, _ = _state(limits, [60.0, 40.0, 80.0])
+    x0 = np.asarray(solve_forward(limits.params, q).pose)
+    sens = soft.pose_sensitivity(x0, q)
+    h = 1e-6
+    for i in range(3):
+        dq = np.zeros(3)
+        dq[i] = h
+        xp = np.asarray(solve_forward(limits.params, q + dq, x0=x0).pose)
+        xm = np.asarray(solve_forward(limits.params, q - dq, x0=x0).pose)
+        np.testing.assert_allclose((xp - xm) / (2 * h), sens[:, i], rtol=1e-4, atol=1e-6)
+
+
+def test_free_ankle_step_toward_the_roll_limit_is_refused(limits, soft):
+    q, _ = _state(limits, [0.0, 0.0, 0.0])
+    sens = soft.pose_sensitivity(POSE0, q)
+    leg = int(np.argmax(np.abs(sens[1])))                     # the leg that rolls the ankle most
+    hi = soft.pose_soft[1][1]
+    # a pose just inside the soft roll limit, and a step that would take it across
+    pose = np.array([0.0, hi - 1e-4])
+    qx, f = _state(limits, [0.0, 0.0, 0.0], pose)
+    sx = soft.pose_sensitivity(pose, qx)
+    step = np.zeros(3)
+    step[leg] = math.copysign(1e-3, sx[1, leg])
+    clamps = []
+    out = soft.step_vsm(pose, qx, f, np.zeros(2), qx, qx + step, False, clamps)
+    assert out[leg] == qx[leg] and clamps[0].what == "pose" and clamps[0].quantity == "roll"
+    out = soft.step_vsm(pose, qx, f, np.zeros(2), qx, qx - step, False, [])       # away from the limit
+    assert out[leg] == pytest.approx(qx[leg] - step[leg])

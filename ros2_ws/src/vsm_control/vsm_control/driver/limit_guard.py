@@ -163,10 +163,13 @@ class LimitGuard:
             return ""
         if pose is None or q_a is None or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(q_a))):
             return "no measured pose to check the load against"
-        if target.mode == "position":
-            bad = soft.check_load_position(target.values, q_a, pose)
-        else:
-            bad = soft.check_load_force(target.values, q_a, pose)
+        try:
+            if target.mode == "position":
+                bad = soft.check_load_position(target.values, q_a, pose)
+            else:
+                bad = soft.check_load_force(target.values, q_a, pose)
+        except Exception as exc:      # a model that cannot answer refuses the load (never ends the node)
+            return f"load {target.mode}: the soft-limit check failed ({type(exc).__name__}: {exc}), refused"
         if bad is None:
             return ""
         if not math.isfinite(bad.value):

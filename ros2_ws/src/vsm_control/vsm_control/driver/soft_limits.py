@@ -11,7 +11,10 @@ Prediction (spring model at the measured pose x, thesis eq. 3.3, 3.4, 3.15-3.17)
       force interval [F_p,lo, F_p,hi] per leg, computed once;
   load unit holding the pose (hold / leg position): it reacts the VSM torque at static equilibrium,
       J†ᵀ F + J_luᵀ f_lu = 0 (thesis eq. 3.12), f_lu = -J_lu⁻ᵀ J†ᵀ F, again on top of the measurement;
-  load unit in force control: the pose follows the equilibrium J†(x)ᵀ F(l(x) - q_a) = -J_lu(x)ᵀ f_lu
+  load unit in force control (free ankle): a VSM step moves the pose by δx = K⁻¹ J†ᵀ diag(k_i) δq_a
+      (K = -d(J†ᵀF)/dx at fixed q_a, eq. 3.18 with the user sign; k_i = -dF_i/dq_f), checked near
+      the edge of the work range (POSE_CHECK_BAND);
+  load unit in force control, a new load: the pose follows the equilibrium J†(x)ᵀ F(l(x) - q_a) = -J_lu(x)ᵀ f_lu
       (vsm_control.model.quasistatic.solve_forward), checked when the command arrives.
 Rule: a step is taken only if every quantity stays within its soft limit or does not grow (a step
 that reduces an excess is always allowed: the rig can always move back out of a limit).
@@ -31,6 +34,7 @@ from vsm_control.model import kinematics
 from vsm_control.model.kinematics import leg_geometry_scalar
 
 EPS_FORCE = 1e-6        # [N] an "increase" smaller than this is rounding, not motion toward a limit
+POSE_CHECK_BAND = 0.05  # [rad] free ankle: the pose prediction of VSM steps runs this close to the soft range
 
 
 @dataclass(frozen=True)
@@ -120,11 +124,32 @@ class SoftLimits:
 
     def _reaction(self, pose):
         """A (2,3): load-unit leg forces reacting VSM leg forces at `pose`, f_lu = A F (module docstring)."""
-        _, jac, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
-        _, jlu, _ = leg_geometry_scalar(self.load_unit, float(pose[0]), float(pose[1]), second_order=False)
-        return -np.linalg.solve(np.array(jlu, dtype=float).T, np.array(jac, dtype=float).T)
+        return np.array(self._reaction_rows(pose))
+
+    def _reaction_rows(self, pose) -> tuple:
+        """A = -J_lu⁻ᵀ J†ᵀ as two tuples of 3 (scalar code: it runs in the cycle)."""
+        b, g = float(pose[0]), float(pose[1])
+        _, jac, _ = leg_geometry_scalar(self.params, b, g, second_order=False)
+        _, jlu, _ = leg_geometry_scalar(self.load_unit, b, g, second_order=False)
+        (a11, a12), (a21, a22) = jlu          # rows: legs; J_luᵀ = [[a11, a21], [a12, a22]]
+        det = a11 * a22 - a12 * a21
+        if det == 0.0 or not math.isfinite(det):
+            raise np.linalg.LinAlgError("load-unit Jacobian singular")
+        rows = ([], [])
+        for jb, jg in jac:
+            # solve J_luᵀ y = (jb, jg): y1 = (a22 jb - a21 jg)/det, y2 = (-a12 jb + a11 jg)/det
+            rows[0].append(-(a22 * jb - a21 * jg) / det)
+            rows[1].append(-(-a12 * jb + a11 * jg) / det)
+        return tuple(rows[0]), tuple(rows[1])
 
     # ---- VSM targets -------------------------------------------------------------------------
+    def pose_sensitivity(self, pose, q_a) -> np.ndarray:
+        """dx/dq_a (2,3) [rad/m] of the free ankle at `pose`, actuator positions q_a (module docstring)."""
+        from vsm_control.model.stiffness import stiffness_matrix
+        lengths, jac, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
+        k = np.array([-law.rate(length - float(q)) for law, length, q in zip(self.laws, lengths, q_a)])
+        return np.linalg.solve(stiffness_matrix(self.params, pose, q_a), np.array(jac, dtype=float).T * k)
+
     def step_vsm(self, pose, measured_q, measured_f, measured_f_lu, old, new, load_holds_pose: bool,
                  clamps: list) -> list[float]:
         """Setpoints (3,) [m] of this cycle: each leg's step from `old` to `new` is taken only if it
@@ -141,8 +166,18 @@ class SoftLimits:
 
         out = [float(v) for v in old]
         forces = [force(i, out[i]) for i in range(3)]
-        reaction = self._reaction(pose) if load_holds_pose else None
-        f_meas = np.asarray(measured_f, dtype=float)
+        reaction = None
+        f_meas = [float(v) for v in measured_f]
+        f_lu_meas = [float(v) for v in measured_f_lu]
+        sens = None
+        if not load_holds_pose and max(self.pose_excess(pose)) > -POSE_CHECK_BAND:
+            try:
+                sens = self.pose_sensitivity(pose, measured_q)
+            except (ValueError, np.linalg.LinAlgError):
+                sens = np.zeros((2, 3))
+            if not np.all(np.isfinite(sens)):
+                sens = None
+        q_meas = np.asarray(measured_q, dtype=float)
         for i in range(3):
             if new[i] == out[i]:
                 continue
@@ -155,15 +190,27 @@ class SoftLimits:
                     limit = self.force_soft if name == "force" else self.pressure_soft
                     refused = Clamp(f"vsm_leg_{i + 1}", name, value, limit)
                     break
-            if refused is None and reaction is not None:
-                trial = list(forces)
-                trial[i] = f_new
-                lu_old = np.asarray(measured_f_lu, dtype=float) + reaction @ (np.array(forces) - f_meas)
-                lu_new = np.asarray(measured_f_lu, dtype=float) + reaction @ (np.array(trial) - f_meas)
+            if refused is None and load_holds_pose:
+                if reaction is None:
+                    reaction = self._reaction_rows(pose)
                 for j in range(2):
-                    ex_new, ex_old = abs(lu_new[j]) - self.load_force_soft, abs(lu_old[j]) - self.load_force_soft
+                    row = reaction[j]
+                    base = f_lu_meas[j] + sum(row[n] * (forces[n] - f_meas[n]) for n in range(3))
+                    lu_old, lu_new = base, base + row[i] * (f_new - forces[i])
+                    ex_new, ex_old = abs(lu_new) - self.load_force_soft, abs(lu_old) - self.load_force_soft
                     if ex_new > 0.0 and ex_new > ex_old + EPS_FORCE:
-                        refused = Clamp(f"load_leg_{j + 1}", "force", abs(float(lu_new[j])), self.load_force_soft)
+                        refused = Clamp(f"load_leg_{j + 1}", "force", abs(lu_new), self.load_force_soft)
+                        break
+            if refused is None and sens is not None:
+                trial_q = np.array(out)
+                trial_q[i] = float(new[i])
+                x_old = np.asarray(pose, dtype=float) + sens @ (np.array(out) - q_meas)
+                x_new = np.asarray(pose, dtype=float) + sens @ (trial_q - q_meas)
+                for k, (e_o, e_n) in enumerate(zip(self.pose_excess(x_old), self.pose_excess(x_new))):
+                    if e_n > 0.0 and e_n > e_o + 1e-9:
+                        name = ("pitch", "roll")[k]
+                        refused = Clamp("pose", name, float(x_new[k]),
+                                        self.pose_soft[k][1] if x_new[k] > 0 else self.pose_soft[k][0])
                         break
             if refused is not None:
                 clamps.append(refused)
