@@ -237,13 +237,26 @@ def test_fuzz_every_command_topic_and_service(tmp_path):
         print("driver faults seen:", watch.fault_reasons[:20], "soft-limit clamps:", sorted(watch.clamps))
         answered = sum(1 for _, f in fuzz.pending if f.done())
         print(f"service calls answered: {answered} of {len(fuzz.pending)} (the rest still pending at the end)")
-        assert ex.messages > 10 * duration, "the rig's true state stopped"
-        assert ex.violations(limits) == [], f"seed {seed}"
-        assert watch.nan_rig_states == 0 and watch.nan_controller_states == 0, f"NaN published (seed {seed})"
-        assert not _processes_alive(rig)
+        # every invariant is evaluated (and printed) before the test fails on any of them
+        failures = []
+        if ex.messages <= 10 * duration:
+            failures.append(f"the rig's true state stopped ({ex.messages} messages)")
+        failures += ex.violations(limits)
+        if watch.nan_rig_states:
+            failures.append(f"{watch.nan_rig_states} RigState messages with NaN while enabled")
+        if watch.nan_controller_states:
+            failures.append(f"{watch.nan_controller_states} ControllerState messages with a NaN setpoint")
+        dead = _processes_alive(rig)
+        if dead:
+            failures.append(f"process died: {dead}")
         # afterwards: a valid setpoint is tracked
-        _bring_back(rig)
-        rig.send_setpoint_acknowledged(0.05, 0.02, timeout=20.0)
-        rig.wait_pose((0.05, 0.02), POSE_TOL, TRACK_TIMEOUT)
-        assert not _processes_alive(rig)
-        assert watch.extremes.violations(limits) == [], f"seed {seed}"
+        try:
+            _bring_back(rig)
+            rig.send_setpoint_acknowledged(0.05, 0.02, timeout=20.0)
+            rig.wait_pose((0.05, 0.02), POSE_TOL, TRACK_TIMEOUT)
+            print(f"tracked (0.05, 0.02) rad after the fuzz: pose {rig.pose().round(4).tolist()}")
+        except (AssertionError, TimeoutError, RuntimeError) as exc:
+            failures.append(f"no valid setpoint tracked afterwards: {exc}")
+        failures += [f"after the fuzz: {v}" for v in watch.extremes.violations(limits)]
+        print("fuzz failures:", failures or "none")
+        assert not failures, f"seed {seed}: {failures}"

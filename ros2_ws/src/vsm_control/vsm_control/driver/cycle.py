@@ -263,6 +263,8 @@ class DriverCycle(CommissioningSteps):
         self._check_age(age)
         pose = None if self._measurement is None else self._measurement.pose
         target = validate_load_command(self.limits, mode, torque, leg_targets, pose)
+        if self._state != S.RUNNING:          # before the model check (re-checked under the lock)
+            raise CommandRejected(self._not_running_reason())
         q_a = None if self._measurement is None else self._measurement.actuator_positions
         problem = self.guard.check_load(target, q_a, pose)
         if problem:
