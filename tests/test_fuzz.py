@@ -29,7 +29,7 @@ from lifecycle_msgs.srv import ChangeState
 from std_srvs.srv import SetBool, Trigger
 
 from support.rig_system import STARTUP_TIMEOUT, rig_system
-from support.truth_watch import DirectCommands, TruthWatch
+from support.truth_watch import DirectCommands, TruthWatch, start_system
 from vsm_control import topics
 from vsm_control.driver.safety import load_safety_limits
 from vsm_interfaces.msg import LoadCommand, RigState, StiffnessSetpoint
@@ -216,7 +216,7 @@ def test_fuzz_every_command_topic_and_service(tmp_path):
     duration = float(os.environ.get("VSM_FUZZ_DURATION", "60"))
     print(f"fuzz seed {seed} (VSM_FUZZ_SEED={seed} reproduces it), {duration:g} s")
     limits = load_safety_limits()
-    with rig_system(tmp_path) as rig:
+    with rig_system(tmp_path, start=start_system) as rig:
         watch = TruthWatch(rig)
         rig.wait(lambda: watch.last is not None, 20.0, "the rig's true state")
         fuzz = Fuzzer(rig, seed, limits)

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from support.rig_system import rig_system
-from support.truth_watch import DirectCommands, TruthWatch
+from support.truth_watch import DirectCommands, TruthWatch, start_system
 from vsm_control.driver.safety import load_safety_limits
 from vsm_control.model import kinematics
 from vsm_interfaces.msg import LoadCommand, RigState
@@ -42,10 +42,8 @@ def limits():
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
-    def start(system):
-        system.start_rig()
-        system.start_driver()
-    with rig_system(tmp_path_factory.mktemp("rig_limits"), start=start) as system:
+    with rig_system(tmp_path_factory.mktemp("rig_limits"),
+                    start=lambda system: start_system(system, controller=False)) as system:
         system.watch = TruthWatch(system)
         system.cmd = DirectCommands(system)
         system.wait(lambda: system.watch.last is not None, 20.0, "the rig's true state")

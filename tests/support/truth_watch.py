@@ -7,6 +7,7 @@ Units SI: m, m/s, N, Pa absolute, rad.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -136,3 +137,25 @@ class DirectCommands:
         cmd.torque = [float(v) for v in torque]
         cmd.leg_targets = [float(v) for v in leg_targets]
         self.load_pub.publish(cmd)
+
+
+def start_system(system, controller: bool = True, attempts: int = 8) -> None:
+    """RigSystem.start with the driver's bring-up retried: on the shared test machine an SDO of the
+    homing on activate now and then times out (the simulated devices starved), which fails that
+    activate cleanly; a second activate then homes again."""
+    from support.rig_system import STARTUP_TIMEOUT
+    system.start_rig()
+    system.driver.start()
+    system.lifecycle.wait_ready(STARTUP_TIMEOUT)
+    for attempt in range(attempts):
+        try:
+            system.lifecycle.bring_up(STARTUP_TIMEOUT)
+            break
+        except (RuntimeError, TimeoutError) as exc:
+            print(f"driver bring-up attempt {attempt + 1} failed: {exc}")
+            if attempt == attempts - 1:
+                raise
+            time.sleep(1.0)          # back off: let the starved rig process catch up
+    system.wait(lambda: system.rig_state is not None and system.rig_state.enabled, STARTUP_TIMEOUT, "the rig enabled")
+    if controller:
+        system.start_controller()

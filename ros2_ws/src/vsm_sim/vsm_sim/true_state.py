@@ -44,18 +44,34 @@ class TruthRecorder:
                 np.asarray(m.load_unit_positions, float), np.asarray(m.load_unit_forces, float))
 
     def sample(self) -> None:
+        """One SYNC's true state into the extremes (plain floats: it runs in the rig's bus thread)."""
+        m = self.rig.model
         try:
-            _, q, v, f, p, x, _, f_lu = self._state()
+            q = [float(v) for v in m.actuator_positions]
+            v = [abs(float(x)) for x in m.actuator_velocities]
+            f = [abs(float(x)) for x in m.leg_forces]
+            x = [float(a) for a in m.pose]
+            f_lu = [abs(float(a)) for a in m.load_unit_forces]
+            pressures = getattr(m, "chamber_pressures", None)
+            p = [float(max(row)) for row in pressures] if pressures is not None else [math.nan] * 3
         except Exception:      # a diverged model: the rig logs it; the hook must not break the SYNC
             return
         with self._lock:
-            # np.maximum (not fmax): a NaN of a diverged model shows up in the extremes
-            self.peak_f = np.maximum(self.peak_f, np.abs(f))
-            self.peak_p = np.maximum(self.peak_p, p)
-            self.peak_v = np.maximum(self.peak_v, np.abs(v))
-            self.q_min, self.q_max = np.minimum(self.q_min, q), np.maximum(self.q_max, q)
-            self.x_min, self.x_max = np.minimum(self.x_min, x), np.maximum(self.x_max, x)
-            self.peak_lu = np.maximum(self.peak_lu, np.abs(f_lu))
+            # max() keeps a NaN only when it comes first: test it explicitly so it always shows
+            for arr, new in ((self.peak_f, f), (self.peak_p, p), (self.peak_v, v), (self.peak_lu, f_lu)):
+                for i, a in enumerate(new):
+                    if not a <= arr[i]:
+                        arr[i] = a
+            for i, a in enumerate(q):
+                if not a >= self.q_min[i]:
+                    self.q_min[i] = a
+                if not a <= self.q_max[i]:
+                    self.q_max[i] = a
+            for i, a in enumerate(x):
+                if not a >= self.x_min[i]:
+                    self.x_min[i] = a
+                if not a <= self.x_max[i]:
+                    self.x_max[i] = a
             self.samples += 1
 
     def take(self, msg: SimTruth) -> SimTruth:
@@ -63,9 +79,9 @@ class TruthRecorder:
             t, q, v, f, p, x, q_lu, f_lu = self._state()
         with self._lock:
             if self.samples == 0:        # no SYNC since the last message: the current state only
-                self.peak_f, self.peak_p, self.peak_v = np.abs(f), p, np.abs(v)
-                self.q_min = self.q_max = q
-                self.x_min = self.x_max = x
+                self.peak_f, self.peak_p, self.peak_v = np.abs(f), p.copy(), np.abs(v)
+                self.q_min, self.q_max = q.copy(), q.copy()
+                self.x_min, self.x_max = x.copy(), x.copy()
                 self.peak_lu = np.abs(f_lu)
             msg.sim_time = t
             msg.actuator_positions, msg.actuator_velocities = q.tolist(), v.tolist()
