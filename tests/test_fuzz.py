@@ -239,7 +239,7 @@ def test_fuzz_every_command_topic_and_service(tmp_path):
         print(f"service calls answered: {answered} of {len(fuzz.pending)} (the rest still pending at the end)")
         # every invariant is evaluated (and printed) before the test fails on any of them
         failures = []
-        if ex.messages <= 10 * duration:
+        if ex.messages <= 5 * duration:
             failures.append(f"the rig's true state stopped ({ex.messages} messages)")
         failures += ex.violations(limits)
         if watch.nan_rig_states:

@@ -134,7 +134,7 @@ def test_re_enable_after_a_fault_does_not_jump_and_holds_the_load_unit(rig, neut
     def command():
         sent[0] += 1
         rig.cmd.actuators(far)
-    rig.inject("drive_fault", "vsm_leg_2")
+    rig.inject("silence_node", "10")           # the measuring module stops: the driver faults
     rig.wait(lambda: command() or rig.rig_state.bus_state == RigState.BUS_FAULT, FAULT_TIMEOUT, "driver FAULT")
     rig.inject("clear")
     answers = []

@@ -139,11 +139,32 @@ class DirectCommands:
         self.load_pub.publish(cmd)
 
 
-def start_system(system, controller: bool = True, attempts: int = 8) -> None:
-    """RigSystem.start with the driver's bring-up retried: on the shared test machine an SDO of the
-    homing on activate now and then times out (the simulated devices starved), which fails that
-    activate cleanly; a second activate then homes again."""
+def absolute_encoder_bus_config(log_dir) -> str:
+    """config/can_bus.yaml with homing.position_sensing absolute, written into `log_dir`: the drives'
+    positions are taken as referenced (the ideal truth has no encoder offsets), no homing at activate.
+    Homing has its own tests (tests/test_commissioning_integration.py); its SDOs time out now and then
+    on the loaded test machine, which would fail these tests for a reason that is not theirs."""
+    import yaml
+    from vsm_control.config import config_path, load_yaml
+    raw = load_yaml(config_path("can_bus.yaml"))
+    raw["homing"]["position_sensing"] = "absolute"
+    path = log_dir / "can_bus_absolute.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    eds = log_dir / "eds"                    # the EDS files are named relative to the bus file
+    if not eds.exists():
+        eds.symlink_to(config_path("can_bus.yaml").parent / "eds", target_is_directory=True)
+    return str(path)
+
+
+def start_system(system, controller: bool = True, attempts: int = 8, absolute: bool = True) -> None:
+    """RigSystem.start with the driver's bring-up retried (a configure SDO can time out on the loaded
+    machine, which fails that transition cleanly); `absolute`: no homing (absolute_encoder_bus_config)."""
     from support.rig_system import STARTUP_TIMEOUT
+    from vsm_bringup.system import remote_rig_driver_process
+    if absolute:
+        system.driver = remote_rig_driver_process(
+            system.log_dir, system.port, rig_params=system.rig_params,
+            extra=["-p", f"bus_config:={absolute_encoder_bus_config(system.log_dir)}"])
     system.start_rig()
     system.driver.start()
     system.lifecycle.wait_ready(STARTUP_TIMEOUT)

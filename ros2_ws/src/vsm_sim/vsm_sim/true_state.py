@@ -15,7 +15,7 @@ import numpy as np
 from vsm_interfaces.msg import SimTruth
 
 TRUE_STATE_TOPIC = "vsm_sim/true_state"
-TRUE_STATE_RATE = 100.0          # [Hz]
+TRUE_STATE_RATE = 50.0           # [Hz] (the extremes cover every SYNC in between)
 
 
 class TruthRecorder:
@@ -106,7 +106,10 @@ def attach_true_state(node, rig) -> TruthRecorder:
     def publish():
         msg = recorder.take(SimTruth())
         msg.header.stamp = node.get_clock().now().to_msg()
-        pub.publish(msg)
+        try:
+            pub.publish(msg)
+        except Exception:          # the node is being destroyed (rig shutting down)
+            pass
 
     node.create_timer(1.0 / TRUE_STATE_RATE, publish)
     return recorder
