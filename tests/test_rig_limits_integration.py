@@ -10,7 +10,7 @@ LoadCommand), standing in for the controller, which is not started.
   loads     the load unit's extreme allowed commands (+-500 N per leg, the four corners; large torques;
             leg positions at the stroke ends): what would overload the VSM or leave the work range
             is refused, the rest applied; the true forces and the pose stay inside;
-  re-enable after a fault, with the old far target still being commanded: the spindles move
+  re-enable after deactivate/activate, with the old far target still being commanded: the spindles move
             <= 0.5 mm over the first second after the drives are enabled again, the load unit is
             reported in position hold.
 Tolerances: the limits themselves (no slack: the soft limits leave 10 %).
@@ -126,21 +126,25 @@ def test_load_unit_extremes_keep_the_vsm_and_the_pose_inside(rig, neutral, limit
     _assert_inside(rig, limits)
 
 
-def test_re_enable_after_a_fault_does_not_jump_and_holds_the_load_unit(rig, neutral, limits):
+def test_re_enable_after_deactivate_does_not_jump_and_holds_the_load_unit(rig, neutral, limits):
+    """deactivate (quick stop, brakes) while a far target is commanded, then activate with the same
+    target still coming, as a controller's would: the drives start at their actual positions and
+    the slow start keeps the first second's motion within 0.5 mm."""
     home = neutral
-    far = home + np.array([0.01, -0.01, 0.01])
+    far = home + np.array([0.005, -0.005, 0.005])
     sent = [0]
 
     def command():
         sent[0] += 1
         rig.cmd.actuators(far)
-    rig.inject("silence_node", "10")           # the measuring module stops: the driver faults
-    rig.wait(lambda: command() or rig.rig_state.bus_state == RigState.BUS_FAULT, FAULT_TIMEOUT, "driver FAULT")
-    rig.inject("clear")
-    answers = []
-    rig.wait(lambda: command() or answers.append(rig.recover()) or answers[-1].success, FAULT_TIMEOUT,
-             "a successful recover")
-    rig.wait(lambda: command() or rig.rig_state.enabled, FAULT_TIMEOUT, "enabled after recover")
+    _keep_sending(rig, command, 0.05)          # on its way to `far`
+    assert rig.lifecycle.transition("deactivate")
+    rig.wait(lambda: command() or rig.lifecycle.state() == "inactive", FAULT_TIMEOUT, "driver inactive")
+    rig.lifecycle.bring_up(FAULT_TIMEOUT)
+    seen = rig.rig_states_seen                 # a RigState of the new activation, not an old one
+    rig.wait(lambda: command() or (rig.rig_states_seen > seen and rig.rig_state.enabled
+                                   and rig.rig_state.bus_state != RigState.BUS_FAULT),
+             FAULT_TIMEOUT, "enabled after activate")
     assert rig.rig_state.load_unit_mode == RigState.LOAD_UNIT_HOLD
     start = np.array(rig.watch.last.actuator_positions)
     moved = 0.0

@@ -27,6 +27,9 @@ from .soft_limits import Clamp, SoftLimits
 
 logger = logging.getLogger(__name__)
 
+CACHE_Q = 1e-4          # [m] a load check stays valid while the actuators moved less than this
+CACHE_POSE = 1e-3       # [rad] and the pose less than this
+
 #: growth of an excess during limit recovery that faults again: [N] for forces (pressure as force),
 #: [m] positions, [rad] pose (one unit each: the noise of the readings, not a motion)
 LIMIT_RECOVERY_TOLERANCE = {"force": 5.0, "pressure": 5.0, "stroke": 5.0, "position": 2e-4, "pose": 2e-3}
@@ -81,6 +84,7 @@ class LimitGuard:
         #: limit recovery: the excesses at recover ({} when not recovering)
         self.recovery_baseline: dict = {}
         self.recovery_reason = ""
+        self._load_cache = None
 
     def enabled(self, now: float) -> None:
         """The drives have just been enabled (activate or recover): the slow start begins."""
@@ -163,6 +167,19 @@ class LimitGuard:
             return ""
         if pose is None or q_a is None or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(q_a))):
             return "no measured pose to check the load against"
+        # A command repeated at its publisher's rate (the usual case) at about the same state: the
+        # last answer stands (the equilibrium solve is ~10 ms of the node's thread, not the cycle's).
+        key = (target.mode, tuple(float(v) for v in target.values))
+        cached = self._load_cache
+        if cached is not None and cached[0] == key and np.max(np.abs(np.asarray(q_a) - cached[1])) < CACHE_Q \
+                and np.max(np.abs(np.asarray(pose) - cached[2])) < CACHE_POSE:
+            return cached[3]
+        answer = self._check_load(target, q_a, pose)
+        self._load_cache = (key, np.array(q_a, dtype=float), np.array(pose, dtype=float), answer)
+        return answer
+
+    def _check_load(self, target, q_a, pose) -> str:
+        soft = self.soft
         try:
             if target.mode == "position":
                 bad = soft.check_load_position(target.values, q_a, pose)
