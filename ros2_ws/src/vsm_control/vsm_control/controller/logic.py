@@ -178,8 +178,8 @@ class StiffnessController:
             load = self._load_estimate
         try:
             solution = self.solve(setpoint.pose, load, setpoint, warm_start=self._reference())
-        except ValueError as err:
-            return STATUS_INVALID_SETPOINT, str(err), None
+        except (ValueError, ArithmeticError) as err:     # e.g. a zero target stiffness (1/k^2 weights)
+            return STATUS_INVALID_SETPOINT, f"{type(err).__name__}: {err}", None
         if not solution.success:
             return _status_of(solution), f"{solution.status}: {solution.reason}", solution
         return STATUS_OK, "ok", solution
