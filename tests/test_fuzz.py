@@ -12,7 +12,9 @@ Seeded: VSM_FUZZ_SEED (else from the clock), printed. Bounded: VSM_FUZZ_DURATION
 (default 60). Thrown: NaN, +-inf, huge, negative, zero values; targets inside, at and beyond the
 strokes; stamps zero, an hour old, an hour ahead, now; bursts of 50 messages; every service with
 random fields (SolveInverse, vsm_sim InjectFault, recover, home, tare, tare_state, ChangeState with
-any transition id except the three shutdowns, after which the node cannot come back by design).
+any transition id except the three shutdowns, after which the node cannot come back by design), one
+outstanding call per service; every HEAL_PERIOD the injected faults are cleared and recover is asked
+for, so that the rig is enabled most of the time and the random targets really drive it.
 Fixed-size array fields cannot be sent with a wrong size (rclpy refuses before anything is sent).
 """
 from __future__ import annotations
@@ -39,6 +41,8 @@ pytestmark = pytest.mark.integration
 
 POSE_TOL = 3e-3           # [rad] as tests/test_rig_integration.py
 TRACK_TIMEOUT = 40.0      # [s]
+HEAL_PERIOD = 5.0         # [s] faults cleared and recover asked for (Fuzzer.heal)
+CALL_PATIENCE = 5.0       # [s] an unanswered call to a service after which the next one is sent anyway
 SHUTDOWNS = {5, 6, 7}     # lifecycle_msgs/Transition *_SHUTDOWN: the node is finalized on purpose
 FAULT_NAMES = ["stick_sensor", "noisy_sensor", "drive_fault", "heartbeat_loss", "silence_node", "error_frames",
                "bus_off", "cable_pulled", "clear", "", "nonsense"]
@@ -98,7 +102,9 @@ class Fuzzer:
             "inject": rig.fault_client,
         }
         self.pending: list = []
+        self.outstanding: dict[str, tuple] = {}     # service -> (future, sent at): one call at a time each
         self.sent: dict[str, int] = {}
+        self.next_heal = time.monotonic() + HEAL_PERIOD
 
     def _count(self, what: str, n: int = 1) -> None:
         self.sent[what] = self.sent.get(what, 0) + n
@@ -145,6 +151,9 @@ class Fuzzer:
         client = self.clients[name]
         if not client.service_is_ready():
             return
+        busy = self.outstanding.get(name)
+        if busy is not None and not busy[0].done() and time.monotonic() - busy[1] < CALL_PATIENCE:
+            return              # one call per service at a time (a flood is a test of its own)
         v = self.v
         if name == "solve":
             req = SolveInverse.Request(pitch=v.number(0.3), roll=v.number(0.1), pitch_stiffness=v.number(500.0),
@@ -165,10 +174,23 @@ class Fuzzer:
         else:
             req = InjectFault.Request(fault=self.rng.choice(FAULT_NAMES), target=self.rng.choice(TARGET_NAMES),
                                       value=v.number(5.0), persistent=self.rng.random() < 0.3)
-        self.pending.append((name, client.call_async(req)))
+        future = client.call_async(req)
+        self.pending.append((name, future))
+        self.outstanding[name] = (future, time.monotonic())
         self._count(name)
 
+    def heal(self) -> None:
+        """Every HEAL_PERIOD: faults cleared and a recover asked for, so that most of the run the rig is
+        enabled and the random commands really drive it (a faulted rig moves nothing)."""
+        inject, recover = self.clients["inject"], self.clients["recover"]
+        self.pending.append(("inject", inject.call_async(InjectFault.Request(fault="clear"))))
+        self.pending.append(("recover", recover.call_async(Trigger.Request())))
+        self._count("heal")
+
     def step(self) -> None:
+        if time.monotonic() > self.next_heal:
+            self.heal()
+            self.next_heal = time.monotonic() + HEAL_PERIOD
         r = self.rng.random()
         if r < 0.30:
             self.actuator_command()
@@ -176,11 +198,12 @@ class Fuzzer:
             self.load_command()
         elif r < 0.68:
             self.setpoint()
-        elif r < 0.74:
+        elif r < 0.70:
             self.burst()
-        else:
-            self.call(self.rng.choice(("solve", "solve", "recover", "recover", "home", "tare", "tare_state",
-                                       "change_state", "inject")))
+        elif r < 0.80:
+            self.call(self.rng.choice(("solve", "solve", "recover", "home", "tare", "tare_state")))
+        elif r < 0.81:
+            self.call(self.rng.choice(("change_state", "inject")))
 
 
 def _processes_alive(rig) -> list[str]:
@@ -225,7 +248,9 @@ def test_fuzz_every_command_topic_and_service(tmp_path):
         end = time.monotonic() + duration
         while time.monotonic() < end:
             fuzz.step()
-            rig.spin(fuzz.rng.choice((0.0, 0.001, 0.005, 0.01, 0.02)))
+            # ~100 actions/s: the rig, driver and controller share 2 cores with the test (and with
+            # other runs); a flood that starves every process tests the machine, not the rig
+            rig.spin(fuzz.rng.choice((0.005, 0.01, 0.02)))
             dead = _processes_alive(rig)
             assert not dead, f"process died: {dead} (seed {seed})"
         print("sent:", fuzz.sent)
