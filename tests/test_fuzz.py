@@ -162,7 +162,9 @@ class Fuzzer:
         elif name in ("recover", "home"):
             req = Trigger.Request()
         elif name == "tare":
-            req = Tare.Request(samples=self.rng.choice((0, 1, 2, 200, 20001, 2**32 - 1)),
+            # only sample counts the driver must refuse: an accepted Tare rewrites the sensor offsets
+            # (commissioning, by design), after which "a valid setpoint is tracked" cannot hold
+            req = Tare.Request(samples=self.rng.choice((1, 20001, 2**32 - 1)),
                                forces=self.rng.random() < 0.5, angles=self.rng.random() < 0.5)
         elif name == "tare_state":
             req = SetBool.Request(data=self.rng.random() < 0.5)
@@ -185,6 +187,13 @@ class Fuzzer:
         inject, recover = self.clients["inject"], self.clients["recover"]
         self.pending.append(("inject", inject.call_async(InjectFault.Request(fault="clear"))))
         self.pending.append(("recover", recover.call_async(Trigger.Request())))
+        tare_state = self.clients["tare_state"]
+        self.pending.append(("tare_state", tare_state.call_async(SetBool.Request(data=False))))
+        # back to active after a random transition: configure, then (next heal) activate
+        req = ChangeState.Request()
+        self._heals = getattr(self, "_heals", 0) + 1
+        req.transition.id = 1 if self._heals % 2 else 3
+        self.pending.append(("change_state", self.clients["change_state"].call_async(req)))
         self._count("heal")
 
     def step(self) -> None:
