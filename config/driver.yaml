@@ -62,3 +62,5 @@ soft_limits:
   pose_margin: 0.01             # [rad] kept inside the work range (load-unit targets)
   recovery_velocity: 0.0004     # [m/s] setpoint rate for start_time after every enable and while recovering
   start_time: 1.0               # [s] slow start after activate / recover (<= 0.4 mm in the first second)
+  slow_fraction: 0.75           # [-] of the force limits: beyond it a step that raises a force is slow
+  slow_velocity: 0.001          # [m/s] setpoint rate there (spring ~0.1-0.3 N/um near the limit: a late cycle adds little)

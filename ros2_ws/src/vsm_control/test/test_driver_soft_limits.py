@@ -249,3 +249,14 @@ def test_free_ankle_step_toward_the_roll_limit_is_refused(limits, soft):
     assert out[leg] == qx[leg] and clamps[0].what == "pose" and clamps[0].quantity == "roll"
     out = soft.step_vsm(pose, qx, f, np.zeros(2), qx, qx - step, False, [])       # away from the limit
     assert out[leg] == pytest.approx(qx[leg] - step[leg])
+
+
+def test_slow_zone_cuts_steps_that_raise_a_force_beyond_slow_fraction(limits, soft):
+    assert soft.force_slow == pytest.approx(0.75 * 500.0)
+    q, f = _state(limits, [400.0, 100.0, 100.0])                    # leg 1 inside the slow zone
+    slow = 4e-6                                                      # 1 mm/s x 4 ms
+    up = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q + [2e-4, 2e-4, 0], False, [], slow)
+    assert up[0] == pytest.approx(q[0] + slow, abs=1e-12)           # toward more force: slow
+    assert up[1] == pytest.approx(q[1] + 2e-4)                       # leg 2 at 100 N: full step
+    down = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q - [2e-4, 0, 0], False, [], slow)
+    assert down[0] == pytest.approx(q[0] - 2e-4)                     # away from the limit: full step

@@ -143,7 +143,7 @@ class LimitGuard:
         new = [c.setpoint for c in vsm]
         if any(a != b for a, b in zip(new, old_vsm)):
             out = soft.step_vsm(m.pose, m.actuator_positions, m.leg_forces, m.load_forces, old_vsm, new,
-                                load_mode != "force", clamps)
+                                load_mode != "force", clamps, self.limits.soft.slow_velocity * dt)
             for c, v in zip(vsm, out):
                 c.setpoint = v
         if load and load_mode == "position":

@@ -17,7 +17,10 @@ Prediction (spring model at the measured pose x, thesis eq. 3.3, 3.4, 3.15-3.17)
   load unit in force control, a new load: the pose follows the equilibrium J†(x)ᵀ F(l(x) - q_a) = -J_lu(x)ᵀ f_lu
       (vsm_control.model.quasistatic.solve_forward), checked when the command arrives.
 Rule: a step is taken only if every quantity stays within its soft limit or does not grow (a step
-that reduces an excess is always allowed: the rig can always move back out of a limit).
+that reduces an excess is always allowed: the rig can always move back out of a limit). Beyond
+slow_fraction of a force limit a step that raises that force is cut to slow_velocity x dt: near the
+limit the spring is stiff (force rate k v), and a cycle that comes late (a starved process) must not
+carry the force across the margin.
 The soft limits are config/driver.yaml soft_limits (fractions of the rig.yaml limits, validated).
 Units SI (m, N, Pa, rad); legs 0..2 = thesis legs 1..3; load-unit legs 0..1.
 """
@@ -45,6 +48,8 @@ class SoftLimitConfig:
     pose_margin: float              # [rad] kept inside the work range
     recovery_velocity: float        # [m/s] VSM / load-unit setpoint rate while moving out of a limit
     start_time: float = 1.0         # [s] after every enable the setpoints move at recovery_velocity
+    slow_fraction: float = 0.75     # [-] of the limits: beyond it a step that raises a force is slow
+    slow_velocity: float = 0.001    # [m/s] the setpoint rate there (force rate k v: a late cycle adds little)
 
 
 def _fraction(section, key: str) -> float:
@@ -64,7 +69,9 @@ def load_soft_limit_config(driver_config: str | Path | None = None) -> SoftLimit
         load_force_fraction=_fraction(sec, "load_force_fraction"),
         pose_margin=section_number(sec, "pose_margin", "soft_limits", nonneg=True),
         recovery_velocity=section_number(sec, "recovery_velocity", "soft_limits", positive=True),
-        start_time=section_number(sec, "start_time", "soft_limits", nonneg=True))
+        start_time=section_number(sec, "start_time", "soft_limits", nonneg=True),
+        slow_fraction=_fraction(sec, "slow_fraction"),
+        slow_velocity=section_number(sec, "slow_velocity", "soft_limits", positive=True))
 
 
 @dataclass
@@ -100,6 +107,8 @@ class SoftLimits:
         for law in self.laws:
             q_lo, q_hi = law.deflection_for_pressure(self.pressure_soft)
             self.pressure_force_range.append((law.force(q_hi), law.force(q_lo)))
+        self.force_slow = cfg.slow_fraction * limits.max_leg_force
+        self.load_force_slow = cfg.slow_fraction * limits.load_max_force
         self.pose_soft = [(lo + cfg.pose_margin, hi - cfg.pose_margin)
                           for lo, hi in (limits.pitch_range, limits.roll_range)]
 
@@ -151,7 +160,7 @@ class SoftLimits:
         return np.linalg.solve(stiffness_matrix(self.params, pose, q_a), np.array(jac, dtype=float).T * k)
 
     def step_vsm(self, pose, measured_q, measured_f, measured_f_lu, old, new, load_holds_pose: bool,
-                 clamps: list) -> list[float]:
+                 clamps: list, slow_step: float = math.inf) -> list[float]:
         """Setpoints (3,) [m] of this cycle: each leg's step from `old` to `new` is taken only if it
         does not take its predicted force or pressure, or (load unit holding the pose) a load-unit
         leg force, beyond its soft limit further than `old` does (module docstring). Refused steps
@@ -181,7 +190,22 @@ class SoftLimits:
         for i in range(3):
             if new[i] == out[i]:
                 continue
-            f_new = force(i, float(new[i]))
+            target = float(new[i])
+            f_new = force(i, target)
+            if abs(target - out[i]) > slow_step:
+                # slow zone: a step raising |F_i| (or, held, a load-unit force) beyond slow_fraction
+                raising = abs(f_new) > self.force_slow and abs(f_new) > abs(forces[i])
+                if not raising and load_holds_pose:
+                    if reaction is None:
+                        reaction = self._reaction_rows(pose)
+                    for j in range(2):
+                        row = reaction[j]
+                        base = f_lu_meas[j] + sum(row[n] * (forces[n] - f_meas[n]) for n in range(3))
+                        lu_new = base + row[i] * (f_new - forces[i])
+                        raising = raising or (abs(lu_new) > self.load_force_slow and abs(lu_new) > abs(base))
+                if raising:
+                    target = out[i] + math.copysign(slow_step, target - out[i])
+                    f_new = force(i, target)
             e_old, e_new = self.excess(i, forces[i]), self.excess(i, f_new)
             refused = None
             for k, name in enumerate(("force", "pressure")):
@@ -203,7 +227,7 @@ class SoftLimits:
                         break
             if refused is None and sens is not None:
                 trial_q = np.array(out)
-                trial_q[i] = float(new[i])
+                trial_q[i] = target
                 x_old = np.asarray(pose, dtype=float) + sens @ (np.array(out) - q_meas)
                 x_new = np.asarray(pose, dtype=float) + sens @ (trial_q - q_meas)
                 for k, (e_o, e_n) in enumerate(zip(self.pose_excess(x_old), self.pose_excess(x_new))):
@@ -215,7 +239,7 @@ class SoftLimits:
             if refused is not None:
                 clamps.append(refused)
                 continue
-            out[i] = float(new[i])
+            out[i] = target
             forces[i] = f_new
         return out
 
