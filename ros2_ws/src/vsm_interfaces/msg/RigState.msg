@@ -36,3 +36,6 @@ string command_authority            # the source that holds the actuators' comma
 uint32 commands_rejected            # commands refused since activate (malformed, stale, beyond a limit, not the authority)
 string load_unit_authority          # the source that holds the load unit's command authority ('' = none)
 uint32 commands_rejected_authority  # of commands_rejected: from a source that does not hold the authority
+string[] soft_limit_clamped         # quantities the driver's soft limits hold now ('vsm_leg_2 force', 'vsm_leg_1 pressure', 'load_leg_1 force', 'pose roll'); empty: none
+string soft_limit_reason            # the same with the predicted value and the soft limit
+uint32 soft_limit_cycles            # cycles in which a soft limit stopped a motion, since the driver started

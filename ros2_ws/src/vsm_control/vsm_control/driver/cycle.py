@@ -38,6 +38,7 @@ from vsm_control.canbus.scaling import ScalingError
 from .commissioning import CommissioningSteps
 from .corrections import SensorCorrection
 from .cycle_stats import CycleCpuWindow, TimingSamples
+from .limit_guard import LimitGuard, limit_excess
 from .fault_detection import DeviceHealth, DriveHealth, FeedbackView, detect_fault
 from .feedback import DriveCtl, SensorChannels, TpdoLossCounter
 from .ramps import ramp_load, ramp_vsm
@@ -72,6 +73,7 @@ class DriverCycle(CommissioningSteps):
         self.clock = clock
         self.period = self.cfg.cycle_period if cycle_period is None else cycle_period
         self.monitor = FeedbackMonitor(limits)
+        self.guard = LimitGuard(limits)            # soft limits and slow start (driver.limit_guard)
         self._lock = threading.RLock()
         self._state = S.IDLE
         self._state_changed = threading.Condition(self._lock)
@@ -175,6 +177,7 @@ class DriverCycle(CommissioningSteps):
             if self._state in (S.HOMING, S.TARE):
                 raise DriverFault(f"driver in {self._state}: finish it first")
             self._check_referenced()
+            self.guard.end_limit_recovery()
             self._begin_enable(Event.ENABLE)
         self._wait_for((S.RUNNING,), timeout, "enable")
 
@@ -238,6 +241,12 @@ class DriverCycle(CommissioningSteps):
             if problem:
                 raise DriverFault(f"cannot recover: {problem}")
             previous = self.fault_reason
+            beyond = self._measurement is not None and FeedbackMonitor(self.limits).check(
+                self._measurement, self.referenced)
+            if beyond and self._limit_recoverable(beyond):
+                self.guard.begin_limit_recovery(beyond, self._measurement)
+            else:
+                self.guard.end_limit_recovery()
             for dev in self.bus.devices:
                 dev.emcy.clear()
             self.bus.errors.clear()
@@ -266,6 +275,12 @@ class DriverCycle(CommissioningSteps):
         self._check_age(age)
         pose = None if self._measurement is None else self._measurement.pose
         target = validate_load_command(self.limits, mode, torque, leg_targets, pose)
+        if self._state != S.RUNNING:          # before the model check (re-checked under the lock)
+            raise CommandRejected(self._not_running_reason())
+        q_a = None if self._measurement is None else self._measurement.actuator_positions
+        problem = self.guard.check_load(target, q_a, pose)
+        if problem:
+            raise CommandRejected(problem)
         with self._lock:
             if self._state != S.RUNNING:
                 raise CommandRejected(self._not_running_reason())
@@ -333,7 +348,9 @@ class DriverCycle(CommissioningSteps):
                 bus_load=self.bus.load.load_fraction if self.bus.load else math.nan,
                 warnings=self._warnings, homed=tuple(self.referenced),
                 cycle_cpu=self._cycle_cpu(now),
-                sched_policy=self.thread_settings.policy if self.thread_settings else "")
+                sched_policy=self.thread_settings.policy if self.thread_settings else "",
+                soft_clamps=tuple(f"{c.what} {c.quantity}" for c in self.guard.clamps),
+                soft_reason=self.guard.describe(), soft_clamp_cycles=self.guard.clamp_cycles)
 
     def _cycle_cpu(self, now: float) -> tuple[float, float, float]:
         """(median [us], p99 [us], p99 share of the period) of the cycle's CPU time, cached."""
@@ -417,6 +434,11 @@ class DriverCycle(CommissioningSteps):
             except Exception:  # a listener must not break the cycle
                 logger.exception("fault listener failed")
 
+    def _limit_recoverable(self, problem: str) -> bool:
+        """A measured limit (not a sensor fault) that limit recovery may move out of (driver.limit_guard)."""
+        return (self.guard.soft is not None and "implausible" not in problem and "non-finite" not in problem
+                and bool(limit_excess(self.limits, self._measurement)))
+
     def _recover_blocker(self) -> str:
         now = self.clock()
         for dev in self.bus.devices:
@@ -438,7 +460,7 @@ class DriverCycle(CommissioningSteps):
             return stale
         if self._measurement is not None:
             problem = FeedbackMonitor(self.limits).check(self._measurement, self.referenced)
-            if problem and "implausible" not in problem:
+            if problem and "implausible" not in problem and not self._limit_recoverable(problem):
                 return problem
         # Every drive must have finished the fault reaction (quick stop, then voltage off) and said
         # so in feedback newer than the fault, or the enable sequence would start on stale states.
@@ -569,8 +591,13 @@ class DriverCycle(CommissioningSteps):
             stale_feedback=self._loss.stale(now), has_measurement=self._measurement is not None)
 
     def _detect_fault(self, now: float, cross_check: bool = True) -> str:
-        return (detect_fault(self._observe(now), self.cfg, self._state)
-                or self.monitor.check(self._measurement, self.referenced, cross_check) or "")
+        reason = detect_fault(self._observe(now), self.cfg, self._state)
+        if reason:
+            return reason
+        reason = self.monitor.check(self._measurement, self.referenced, cross_check) or ""
+        if self.guard.recovery_baseline:
+            reason = self.guard.screen(reason, self._measurement)
+        return reason
 
     def _step_drives(self, target_of: Callable[[DriveCtl], str]) -> None:
         for c in self._ctl:
@@ -580,9 +607,14 @@ class DriverCycle(CommissioningSteps):
         state = self._state
         warnings: list[str] = []
         if state == S.RUNNING:
+            old_vsm, old_load = [c.setpoint for c in self._vsm], [c.setpoint for c in self._load]
             self.holding = ramp_vsm(self._vsm, self._goal, self._goal_velocity, now - self._goal_time,
                                     self.limits, self.period, warnings)
             ramp_load(self._load, self._load_target, self.limits, self.period, warnings)
+            self.guard.apply(now, self.period, self._vsm, self._load, old_vsm, old_load, self._measurement,
+                             self._load_target.mode)
+            if self.guard.clamps:
+                warnings.append("soft limit: " + self.guard.describe())
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)
         elif state in (S.ENABLING, S.RECOVERING) and not all(c.stamp > self._phase_start for c in self._ctl):
             # Decide only on drive states reported after the request (not on a TPDO from before it).
@@ -601,6 +633,10 @@ class DriverCycle(CommissioningSteps):
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)
             if all(c.state == cia402.OPERATION_ENABLED for c in self._ctl):
                 self.holding = True
+                self.guard.enabled(now)
+                logger.info("drives enabled at their measured positions; load unit in position hold "
+                            "(LoadCommand MODE_OFF) until a LoadCommand says otherwise; slow start for %g s",
+                            self.limits.soft.start_time if self.limits.soft else 0.0)
                 self._apply(Event.DRIVES_ENABLED)
         elif state == S.HOMING:
             self._step_homing(now)

@@ -33,6 +33,7 @@ from vsm_control.model import kinematics
 from vsm_control.model.params import VSMParams, load_params
 
 from .plausibility import SpringCrossCheck
+from .soft_limits import SoftLimitConfig, load_soft_limit_config
 
 DRIVER_CONFIG_FILE = "driver.yaml"
 PA_PER_BAR = 1e5
@@ -92,6 +93,8 @@ class SafetyLimits:
     tare_max_force_std: float = 5.0     # [N] a noisier force channel: the rig is not at rest, tare refused
     tare_max_angle_std: float = 0.002   # [rad]
     claim_grace: float = 10.0           # [s] a fresh command-authority claim's time to its first command (driver.authority)
+    #: soft limits (driver.soft_limits: config/driver.yaml soft_limits); None: only the hard faults
+    soft: SoftLimitConfig | None = None
 
     @property
     def vsm_position_limits(self) -> list[tuple[float, float]]:
@@ -146,6 +149,7 @@ def load_safety_limits(driver_config: str | Path | None = None,
         tare_max_force_std=section_number(tare, "max_force_std", "tare", positive=True),
         tare_max_angle_std=section_number(tare, "max_angle_std", "tare", positive=True),
         claim_grace=section_number(require(raw, "authority", str(path)), "claim_grace", "authority", positive=True),
+        soft=load_soft_limit_config(path),
     )
 
 

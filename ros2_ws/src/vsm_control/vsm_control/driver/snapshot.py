@@ -56,3 +56,6 @@ class CycleSnapshot:
     #: the cycle thread's CPU time per cycle: (median [us], p99 [us], p99 / period) (driver.cycle_stats)
     cycle_cpu: tuple[float, float, float] = (float("nan"),) * 3
     sched_policy: str = ""                # the cycle thread's policy in force, e.g. "SCHED_FIFO 50"
+    soft_clamps: tuple[str, ...] = ()     # what the soft limits hold now: 'vsm_leg_2 force', 'pose roll', ...
+    soft_reason: str = ""                 # the same with the predicted values and limits
+    soft_clamp_cycles: int = 0            # cycles with a soft-limit clamp since the driver started
