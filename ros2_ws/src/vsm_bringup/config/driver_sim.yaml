@@ -9,7 +9,7 @@
   ros__parameters:
     interface: remote
     channel: ws://127.0.0.1:54701/
-    cycle_period: 0.004           # [s] 250 Hz on the bridge (the rig's own bus: 2 ms, config/can_bus.yaml)
+    cycle_period: 0.005           # [s] 200 Hz on the bridge (vsm_bringup.system.BRIDGE_CYCLE_PERIOD) (the rig's own bus: 2 ms, config/can_bus.yaml)
     # The simulated rig shares this machine with the driver, the controller and the demo: on a busy
     # 2-core VM its devices are now and then 100-200 ms late, which would trip the hardware
     # tolerances of config/can_bus.yaml (25 SYNCs, 0.2 s). Simulation only; driver_rig.yaml keeps those.

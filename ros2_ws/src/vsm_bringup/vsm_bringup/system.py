@@ -26,8 +26,11 @@ from vsm_control.topics import DRIVER_NODE
 
 
 # The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
-# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz.
-BRIDGE_CYCLE_PERIOD = 0.004  # [s]
+# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz. 200 Hz
+# because the simulated rig process (dynamic model, sensor noise, homing, its ROS node) used 80-90 % of
+# a core at 250 Hz and fell behind (SDO answers queued for seconds behind the cycle's frames); at
+# 200 Hz it keeps up with room, and RigState is every 2nd cycle (100 Hz).
+BRIDGE_CYCLE_PERIOD = 0.005  # [s]
 
 
 def executable(package: str, name: str) -> str:
