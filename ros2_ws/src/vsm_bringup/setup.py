@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "calibrate = vsm_bringup.calibrate.tool:main",
+            "experiment = vsm_bringup.experiment.tool:main",
             "gait_demo = vsm_bringup.demo.gait_demo:main",
             "rig_with_driver = vsm_bringup.rig_with_driver:main",
         ],

@@ -132,6 +132,7 @@ def sample_row(params, node: DemoNode, t: float, phase: str, pct: float, pitch: 
             row[f"measured_q_a_{i + 1}"] = rs.actuator_positions[i]
             row[f"measured_leg_force_{i + 1}"] = rs.leg_forces[i]
             row[f"measured_q_f_{i + 1}"] = rs.spring_deflections[i]
+            row[f"measured_v_a_{i + 1}"] = rs.actuator_velocities[i]
         try:
             k = stiffness.stiffness_from_leg_forces(params, (rs.pitch, rs.roll), rs.leg_forces).matrix
             row["measured_k_pitch"], row["measured_k_roll"] = k[0, 0], k[1, 1]
@@ -266,9 +267,11 @@ def run(args) -> int:
     all_rows = [r for rows in rows_by_phase.values() for r in rows]
     report.write_csv(out / "gait_demo.csv", all_rows)
     summaries = {phase: report.phase_summary(rows) for phase, rows in rows_by_phase.items()}
+    report.add_energy_budgets(summaries, rows_by_phase, params)
     plots = report.plot_report(out, rows_by_phase, scale)
     table = report.summary_table(summaries, scale, profile.body_mass)
     (out / "summary.json").write_text(json.dumps({"torque_scale": scale, "phases": summaries,
+                                                 "thesis_rigid_actuators": report.thesis_rigid_figure(),
                                                  "recorded_messages": recorder.counts if recorder else {}},
                                                 indent=2))
     (out / "summary.txt").write_text(table + "\n")

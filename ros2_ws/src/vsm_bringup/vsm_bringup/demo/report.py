@@ -34,6 +34,7 @@ COLUMNS = [
     "measured_k_pitch", "measured_k_roll",
     "true_k_pitch", "true_k_roll", "true_k_offdiag",
     "controller_status", "rig_enabled",
+    "measured_v_a_1", "measured_v_a_2", "measured_v_a_3",
 ]
 
 
@@ -97,6 +98,51 @@ def _settled(rows) -> np.ndarray:
     return np.all(gap <= SETTLED_TOL, axis=0)
 
 
+def add_energy_budgets(summaries: dict, rows_by_phase: dict, params) -> None:
+    """Each phase's summary gets 'energy_budget' (demo.energy: spring energy stored and returned,
+    actuator work and peak power over the stance, measured from the rows' RigState columns)."""
+    from . import energy
+
+    cfg = energy.load_energy_config()
+    for phase, rows in rows_by_phase.items():
+        q_f = np.stack([_column(rows, f"measured_q_f_{i}") for i in (1, 2, 3)], axis=1)
+        summaries[phase]["energy_budget"] = energy.energy_budget(
+            _column(rows, "time"), np.stack([_column(rows, f"measured_leg_force_{i}") for i in (1, 2, 3)], axis=1),
+            np.stack([_column(rows, f"measured_v_a_{i}") for i in (1, 2, 3)], axis=1), energy.spring_energy(params, q_f),
+            load=np.stack([_column(rows, "load_torque_pitch"), _column(rows, "load_torque_roll")], axis=1),
+            setpoint=np.stack([_column(rows, "setpoint_pitch"), _column(rows, "setpoint_roll")], axis=1),
+            window=cfg["smoothing_window"])
+
+
+def thesis_rigid_figure() -> dict:
+    from . import energy
+
+    return energy.load_energy_config()["thesis_rigid"]
+
+
+def energy_lines(summaries: dict) -> list[str]:
+    """The energy budget beside the thesis's rigid-actuator figure (summary.txt)."""
+    th = thesis_rigid_figure()
+    lines = ["", "energy budget over the stance (measured: leg forces x actuator velocities, spring law at the "
+                 "measured deflections):",
+             f"{'phase':24s} {'spring stored':>13s} {'returned':>9s} {'act W+':>8s} {'act W-':>8s} "
+             f"{'peak P':>8s} {'rigid W+':>9s} {'rigid P':>8s}",
+             f"{'':24s} {'[J]':>13s} {'[J]':>9s} {'[J]':>8s} {'[J]':>8s} {'[W]':>8s} {'[J]':>9s} {'[W]':>8s}"]
+    for phase, s in summaries.items():
+        b = s.get("energy_budget", {})
+        if "actuator_work_positive_J" not in b:
+            continue
+        lines.append(f"{phase:24s} {b['spring_energy_stored_J']:13.4f} {b['spring_energy_returned_J']:9.4f} "
+                     f"{b['actuator_work_positive_J']:8.4f} {b['actuator_work_negative_J']:8.4f} "
+                     f"{max(b['peak_actuator_power_W']):8.4f} {b.get('rigid_work_positive_J', math.nan):9.4f} "
+                     f"{b.get('rigid_peak_power_W', math.nan):8.4f}")
+    lines.append(f"peak P: the largest |tau_i v_a,i| of one actuator; rigid: f . dx/dt of the same stance with rigid "
+                 f"legs. Thesis (Table 4, rigid actuators, {th['robot_mass']:.0f} kg robot at walking speed): "
+                 f"{th['pitch_power']:.0f} W peak for pitch ({th['pitch_force']:.0f} N at {th['pitch_velocity']:.3f} m/s), "
+                 f"{th['roll_power']:.2f} W for roll; the rig replays the stance scaled in load and slowed in time")
+    return lines
+
+
 def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str:
     truth = any("k_pitch_true_vs_solution_rel_error_rms" in s for s in summaries.values())
     lines = [f"gait load scale: {torque_scale:.4f} of a {body_mass:.0f} kg robot's stance torque "
@@ -127,6 +173,7 @@ def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str
                 lines.append(f"  {phase}: {100 * s['settled_fraction']:.0f} % of the samples settled (actuators at the "
                              f"solution's lengths), there true k_p {100 * s['k_pitch_true_vs_solution_rel_error_rms_settled']:.2f} %, "
                              f"true k_r {100 * s['k_roll_true_vs_solution_rel_error_rms_settled']:.2f} %")
+    lines += energy_lines(summaries)
     return "\n".join(lines)
 
 

@@ -1,0 +1,210 @@
+"""The stiffness experiment on the rig through the driver (ROS 2, separate processes over DDS).
+
+Processes (vsm_bringup.system): the simulated rig (`vsm_sim rig --serve`, dynamic model, sensor
+noise, optionally a truth file) and the driver on its python-can-remote bridge, with the rig file
+of --params. No controller: the experiment holds the actuator lengths itself (ActuatorCommand,
+re-sent every COMMAND_PERIOD under the driver's 0.1 s watchdog) so that K is measured at fixed q_a,
+and the control unit applies the torque steps (LoadCommand MODE_TORQUE). Per grid point:
+  1. LoadCommand torque 0 (the ankle free), actuators ramped to the plan's lengths at move_speed;
+  2. per hold: LoadCommand torque t_j, settle_time, then average_time of RigState readings: their
+     mean pose, its standard error, mean q_a, the control unit's measured torque J_lu^T F_lu;
+  3. identification (vsm_bringup.experiment.identification).
+A driver fault, a rejected command or the drives disabled stop the run (ExperimentFailed).
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+
+from vsm_control import topics
+from vsm_control.model.kinematics import load_unit_jacobian
+from vsm_control.model.params import VSMParams
+from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
+
+from ..system import LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process, start_processes, wait_until
+from .plan import GridPoint
+
+COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
+RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
+
+
+class ExperimentFailed(RuntimeError):
+    """The rig refused or faulted: the message says why."""
+
+
+@dataclass
+class Hold:
+    torque: np.ndarray          # (2,) [Nm] commanded on the end-effector
+    pose: np.ndarray            # (2,) [rad] mean measured pose
+    pose_sem: np.ndarray        # (2,) [rad] standard error of that mean
+    actuator_lengths: np.ndarray  # (3,) [m] mean
+    measured_torque: np.ndarray  # (2,) [Nm] J_lu^T F_lu from the control unit's load cells, mean
+    leg_forces: np.ndarray      # (3,) [N] mean
+    homed: tuple
+    samples: int
+
+
+class ExperimentNode(Node):
+    def __init__(self):
+        super().__init__("vsm_stiffness_experiment")
+        self.actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
+        self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
+        self.states: deque[RigState] = deque(maxlen=5000)
+        self.rig_state: RigState | None = None
+        self.create_subscription(RigState, topics.RIG_STATE, self._on_state, topics.MONITOR_QOS)
+        self.spin = NodeSpinner(self)
+
+    def _on_state(self, msg: RigState) -> None:
+        self.rig_state = msg
+        self.states.append(msg)
+
+
+class Runner:
+    def __init__(self, node: ExperimentNode, params: VSMParams, settings, say):
+        self.node, self.params, self.settings, self.say = node, params, settings, say
+        self.goal: np.ndarray | None = None
+        self._last = -math.inf
+        self._rejected: int | None = None
+
+    def _send(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.goal is None or (not force and now - self._last < COMMAND_PERIOD):
+            return
+        msg = ActuatorCommand()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.actuator_lengths = [float(v) for v in self.goal]
+        msg.velocity_limit = float(self.settings.move_speed)
+        self.node.actuator_pub.publish(msg)
+        self._last = now
+
+    def _check(self, msg: RigState) -> None:
+        if msg.bus_state == RigState.BUS_FAULT:
+            raise ExperimentFailed(f"the driver faulted: {msg.fault_reason}")
+        if not msg.enabled:
+            raise ExperimentFailed("the drives are not enabled")
+        if self._rejected is None:
+            self._rejected = msg.commands_rejected
+        elif msg.commands_rejected > self._rejected:
+            raise ExperimentFailed(f"the driver rejected {msg.commands_rejected - self._rejected} command(s) (see its log)")
+
+    def _states(self):
+        self._send()
+        self.node.spin(0.005)
+        while self.node.states:
+            msg = self.node.states.popleft()
+            self._check(msg)
+            yield msg
+
+    def load(self, torque) -> None:
+        msg = LoadCommand()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.mode = LoadCommand.MODE_TORQUE
+        msg.torque = [float(v) for v in torque]
+        self.node.load_pub.publish(msg)
+
+    def ramp(self, target) -> None:
+        if self.goal is None:
+            self.goal = np.array(self.node.rig_state.actuator_positions, dtype=float)
+        start = np.array(self.node.rig_state.actuator_positions, dtype=float)
+        self.goal = np.array(target, dtype=float)
+        self._send(force=True)
+        deadline = time.monotonic() + float(np.max(np.abs(self.goal - start))) / self.settings.move_speed + RAMP_SLACK
+        while time.monotonic() < deadline:
+            for msg in self._states():
+                if np.max(np.abs(np.array(msg.actuator_positions) - self.goal)) < self.settings.arrival_tolerance:
+                    return
+        rs = self.node.rig_state
+        raise ExperimentFailed(f"actuators did not reach {self.goal.tolist()} m (at {list(rs.actuator_positions)} m)")
+
+    def wait(self, duration: float, collect: list | None = None) -> None:
+        deadline = time.monotonic() + duration
+        while time.monotonic() < deadline:
+            for msg in self._states():
+                if collect is not None:
+                    collect.append(msg)
+
+    def hold(self, torque) -> Hold:
+        self.load(torque)
+        self.wait(self.settings.settle_time)
+        msgs: list[RigState] = []
+        self.wait(self.settings.average_time, msgs)
+        if len(msgs) < 10:
+            raise ExperimentFailed(f"only {len(msgs)} RigState readings in {self.settings.average_time} s")
+        if any(m.load_unit_mode != RigState.LOAD_UNIT_TORQUE for m in msgs):
+            raise ExperimentFailed("the control unit left torque mode during a hold")
+        pose = np.array([[m.pitch, m.roll] for m in msgs])
+        qa = np.array([m.actuator_positions for m in msgs])
+        taus = np.array([[*m.load_unit_forces] for m in msgs])
+        measured = np.array([load_unit_jacobian(self.params.load_unit, p).T @ f for p, f in zip(pose, taus)])
+        # standard error of the mean; a floor of the angle quantum / sqrt(12 n) for a reading that
+        # did not change at all (no noise: quantisation alone)
+        n = len(msgs)
+        sem = np.maximum(pose.std(axis=0, ddof=1) / math.sqrt(n), 1e-7)
+        return Hold(np.array(torque, dtype=float), pose.mean(axis=0), sem, qa.mean(axis=0), measured.mean(axis=0),
+                    np.array([m.leg_forces for m in msgs]).mean(axis=0), tuple(msgs[-1].homed), n)
+
+    def run_point(self, point: GridPoint) -> list[Hold]:
+        self.load((0.0, 0.0))
+        self.ramp(point.actuator_lengths)
+        holds = [self.hold(t) for t in point.torques]
+        self.load((0.0, 0.0))
+        return holds
+
+
+@contextmanager
+def rig_session(args, params_path: Path | None, logs: Path, say, settings, params: VSMParams):
+    """Start the simulated rig and the driver, activate the driver (which homes the drives), yield a
+    Runner; on exit release the load, deactivate and stop every process."""
+    port = free_port()
+    processes = [rig_process(logs, port, ros=False, truth=args.truth),
+                 remote_rig_driver_process(logs, port, rig_params=params_path)]
+    rclpy.init()
+    node = ExperimentNode()
+    lifecycle = LifecycleClient(node, spin=node.spin)
+    active = False
+    runner = Runner(node, params, settings, say)
+    try:
+        start_processes(processes, args.startup_timeout)
+        say("waiting for the driver ...")
+        lifecycle.wait_ready(args.startup_timeout)
+        if not lifecycle.transition("configure"):
+            raise ExperimentFailed(f"driver configure failed (see {logs / 'driver.log'})")
+        if not lifecycle.transition("activate"):
+            raise ExperimentFailed(f"driver activate failed: {_logged(logs / 'driver.log', 'activate failed')}")
+        active = True
+
+        def enabled() -> bool:
+            rs = node.rig_state
+            if rs is not None and rs.bus_state == RigState.BUS_FAULT:
+                raise ExperimentFailed(f"rig fault after activation: {rs.fault_reason}")
+            return rs is not None and rs.enabled
+        wait_until(enabled, args.startup_timeout, lambda: node.spin(0.02), "the rig enabled")
+        node.states.clear()
+        yield runner
+    finally:
+        try:
+            runner.load((0.0, 0.0))
+            if active:
+                lifecycle.transition("deactivate")
+        except (TimeoutError, RuntimeError) as exc:
+            say(f"deactivate: {exc}")
+        for proc in reversed(processes):
+            proc.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _logged(log: Path, marker: str) -> str:
+    try:
+        lines = [line for line in log.read_text().splitlines() if marker in line]
+    except OSError:
+        lines = []
+    return lines[-1][lines[-1].index(marker):] if lines else f"{marker} (see {log})"
