@@ -34,6 +34,8 @@ from .plan import GridPoint
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
 RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
+ACTIVATE_ATTEMPTS = 3      # a failed activate (e.g. an SDO answered late on a loaded host) leaves the
+                           # driver inactive with the drives disabled; it is tried again this often
 
 
 class ExperimentFailed(RuntimeError):
@@ -177,8 +179,13 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
         lifecycle.wait_ready(args.startup_timeout)
         if not lifecycle.transition("configure"):
             raise ExperimentFailed(f"driver configure failed (see {logs / 'driver.log'})")
-        if not lifecycle.transition("activate"):
-            raise ExperimentFailed(f"driver activate failed: {_logged(logs / 'driver.log', 'activate failed')}")
+        for attempt in range(1, ACTIVATE_ATTEMPTS + 1):
+            if lifecycle.transition("activate"):
+                break
+            reason = _logged(logs / "driver.log", "activate failed")
+            if attempt == ACTIVATE_ATTEMPTS:
+                raise ExperimentFailed(f"driver {reason}")
+            say(f"driver {reason}; retrying ({attempt}/{ACTIVATE_ATTEMPTS})")
         active = True
 
         def enabled() -> bool:
