@@ -15,7 +15,6 @@ diagonal (the off-diagonal itself is ~1 % of it at these poses, a relative error
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,10 +22,8 @@ from vsm_control.model.params import VSMParams
 from vsm_control.model.stiffness import stiffness_matrix
 
 from .identification import Identified
+from .holds import Hold
 from .plan import GridPoint
-
-if TYPE_CHECKING:      # the runner is the ROS side; this module stays ROS-free
-    from .runner import Hold
 
 ENTRIES = {"pitch": (0, 0), "roll": (1, 1), "offdiag": (0, 1)}
 

@@ -17,7 +17,6 @@ import math
 import time
 from collections import deque
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,28 +29,13 @@ from vsm_control.model.params import VSMParams
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 
 from ..system import LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process, start_processes, wait_until
+from .holds import ExperimentFailed, Hold
 from .plan import GridPoint
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
 RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
 ACTIVATE_ATTEMPTS = 3      # a failed activate (e.g. an SDO answered late on a loaded host) leaves the
                            # driver inactive with the drives disabled; it is tried again this often
-
-
-class ExperimentFailed(RuntimeError):
-    """The rig refused or faulted: the message says why."""
-
-
-@dataclass
-class Hold:
-    torque: np.ndarray          # (2,) [Nm] commanded on the end-effector
-    pose: np.ndarray            # (2,) [rad] mean measured pose
-    pose_sem: np.ndarray        # (2,) [rad] standard error of that mean
-    actuator_lengths: np.ndarray  # (3,) [m] mean
-    measured_torque: np.ndarray  # (2,) [Nm] J_lu^T F_lu from the control unit's load cells, mean
-    leg_forces: np.ndarray      # (3,) [N] mean
-    homed: tuple
-    samples: int
 
 
 class ExperimentNode(Node):

@@ -24,6 +24,7 @@ import json
 import signal
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ from vsm_control.config import ConfigError
 from vsm_control.model.params import load_params
 
 from . import evaluation, report
+from .holds import ExperimentFailed
 from .identification import identify
 from .plan import PlanError, make_plan
 from .settings import load_settings
@@ -65,6 +67,9 @@ def parse_args(argv):
                          "output); default config/rig.yaml")
     st.add_argument("--config", type=Path, default=None,
                     help="experiment settings (default config/stiffness_experiment.yaml)")
+    st.add_argument("--executor", choices=("ros", "direct"), default="ros",
+                    help="ros: the simulated rig and the driver as processes over DDS (default); direct: the "
+                         "dynamic rig model in this process (a fast check of the method, no ROS)")
     st.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
     return ap.parse_args(argv)
 
@@ -103,16 +108,20 @@ def run(args) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     logs = out / "logs"
-    if args.truth is not None and args.params is None:
+    if args.truth is not None and args.params is None and args.executor == "ros":
         _say("--truth without --params: the driver's spring-model cross-check will likely refuse the "
              "uncalibrated rig (calibrate first: ./vsm calibrate --truth T --out C)")
-    from .runner import rig_session
-
+    if args.executor == "direct":
+        from .direct import DirectRunner
+        session = nullcontext(DirectRunner(args.truth, params, settings, _say))
+    else:
+        from .runner import rig_session
+        session = rig_session(args, args.params, logs, _say, settings, params)
     per_point = sum(len(p.torques) for p in plan) * (settings.settle_time + settings.average_time)
     _say(f"{len(plan)} grid points, {len(settings.pattern)} holds each: about {per_point / 60:.1f} min of holds")
     t0 = time.monotonic()
     rows = []
-    with rig_session(args, args.params, logs, _say, settings, params) as runner:
+    with session as runner:
         for point in plan:
             holds = runner.run_point(point)
             ident = identify([h.torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
@@ -139,7 +148,7 @@ def run(args) -> int:
                "median_reduced_chi2": float(np.median([r["reduced_chi2"] for r in rows])),
                "duration_s": duration, "params": str(args.params) if args.params else "config/rig.yaml",
                "truth": str(args.truth) if args.truth else None,
-               "config": str(settings.source)}
+               "config": str(settings.source), "executor": args.executor}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     lines = report.summary_lines(summary, tolerances)
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
@@ -161,7 +170,7 @@ def main(argv=None) -> int:
     except (UsageError, ConfigError, PlanError, FileNotFoundError) as exc:
         _say(f"error: {exc}")
         return EXIT_USAGE
-    except (TimeoutError, RuntimeError) as exc:
+    except (ExperimentFailed, TimeoutError, RuntimeError) as exc:
         _say(f"failed: {exc}")
         return EXIT_FAILED
     except KeyboardInterrupt:
