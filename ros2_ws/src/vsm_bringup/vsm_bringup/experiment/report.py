@@ -29,6 +29,25 @@ TRUTH_COLUMNS = [
 ]
 
 
+HOLD_COLUMNS = ["grid_index", "hold", "torque_pitch", "torque_roll", "measured_torque_pitch", "measured_torque_roll",
+                "pose_pitch", "pose_roll", "pose_pitch_sem", "pose_roll_sem", "q_a_1", "q_a_2", "q_a_3", "samples"]
+
+
+def hold_columns(h) -> dict:
+    return {"torque_pitch": h.torque[0], "torque_roll": h.torque[1], "measured_torque_pitch": h.measured_torque[0],
+            "measured_torque_roll": h.measured_torque[1], "pose_pitch": h.pose[0], "pose_roll": h.pose[1],
+            "pose_pitch_sem": h.pose_sem[0], "pose_roll_sem": h.pose_sem[1],
+            **{f"q_a_{i + 1}": h.actuator_lengths[i] for i in range(3)}, "samples": h.samples}
+
+
+def write_holds(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as out:
+        writer = csv.DictWriter(out, fieldnames=HOLD_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, math.nan) for k in HOLD_COLUMNS})
+
+
 def write_csv(path: Path, rows: list[dict], truth: bool) -> None:
     columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else [])
     with open(path, "w", newline="") as out:

@@ -33,6 +33,8 @@ from .holds import ExperimentFailed, Hold
 from .plan import GridPoint
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
+MATCH_TIMEOUT = 10.0       # [s] for the driver's command subscriptions to match ours (a command published
+                           # before DDS matched them is lost; RigState does not report the load unit's mode)
 RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
 ACTIVATE_ATTEMPTS = 3      # a failed activate (e.g. an SDO answered late on a loaded host) leaves the
                            # driver inactive with the drives disabled; it is tried again this often
@@ -59,6 +61,7 @@ class Runner:
         self.goal: np.ndarray | None = None
         self._last = -math.inf
         self._rejected: int | None = None
+        self.torque: list | None = None
 
     def _send(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -90,10 +93,11 @@ class Runner:
             yield msg
 
     def load(self, torque) -> None:
+        self.torque = [float(v) for v in torque]
         msg = LoadCommand()
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.mode = LoadCommand.MODE_TORQUE
-        msg.torque = [float(v) for v in torque]
+        msg.torque = self.torque
         self.node.load_pub.publish(msg)
 
     def ramp(self, target) -> None:
@@ -124,8 +128,6 @@ class Runner:
         self.wait(self.settings.average_time, msgs)
         if len(msgs) < 10:
             raise ExperimentFailed(f"only {len(msgs)} RigState readings in {self.settings.average_time} s")
-        if any(m.load_unit_mode != RigState.LOAD_UNIT_TORQUE for m in msgs):
-            raise ExperimentFailed("the control unit left torque mode during a hold")
         pose = np.array([[m.pitch, m.roll] for m in msgs])
         qa = np.array([m.actuator_positions for m in msgs])
         taus = np.array([[*m.load_unit_forces] for m in msgs])
@@ -178,6 +180,8 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
                 raise ExperimentFailed(f"rig fault after activation: {rs.fault_reason}")
             return rs is not None and rs.enabled
         wait_until(enabled, args.startup_timeout, lambda: node.spin(0.02), "the rig enabled")
+        wait_until(lambda: node.load_pub.get_subscription_count() > 0 and node.actuator_pub.get_subscription_count() > 0,
+                   MATCH_TIMEOUT, lambda: node.spin(0.02), "the driver's command subscriptions")
         node.states.clear()
         yield runner
     finally:

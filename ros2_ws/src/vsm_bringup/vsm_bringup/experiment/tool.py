@@ -9,6 +9,7 @@ lengths is identified from the settled poses by least squares, with standard dev
                              the model's K, with --truth the true and the nominal model's K, errors)
   k_map_model.png            identified vs the model's K (--params, default config/rig.yaml), errors
   k_map_truth.png            with --truth: identified vs the truth's K, errors
+  holds.csv                  every hold: commanded and measured torque, mean pose and its standard error
   summary.txt / summary.json max and rms error per entry for each comparison (with --truth also the
                              model's before (config/rig.yaml) and after calibration (--params) against
                              the truth), the tolerances' checks
@@ -120,11 +121,13 @@ def run(args) -> int:
     per_point = sum(len(p.torques) for p in plan) * (settings.settle_time + settings.average_time)
     _say(f"{len(plan)} grid points, {len(settings.pattern)} holds each: about {per_point / 60:.1f} min of holds")
     t0 = time.monotonic()
-    rows = []
+    rows, hold_rows = [], []
     with session as runner:
         for point in plan:
             holds = runner.run_point(point)
             ident = identify([h.torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
+            hold_rows += [{"grid_index": point.index, "hold": j, **report.hold_columns(h)} for j, h in enumerate(holds)]
+            report.write_holds(out / "holds.csv", hold_rows)
             row = evaluation.point_row(point, holds, ident, params, truth, nominal)
             rows.append(row)
             _say(f"point {point.index + 1}/{len(plan)} pitch {point.pitch:+.3f} roll {point.roll:+.3f} "
