@@ -10,6 +10,11 @@ class ExperimentFailed(RuntimeError):
     """The rig refused or faulted: the message says why."""
 
 
+class StartupFailed(ExperimentFailed):
+    """The driver did not come up (configure or activate failed): nothing has moved; a new session
+    (fresh processes) may succeed."""
+
+
 @dataclass
 class Hold:
     torque: np.ndarray          # (2,) [Nm] commanded on the end-effector

@@ -21,23 +21,29 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+import yaml
 from rclpy.node import Node
 
 from vsm_control import topics
+from vsm_control.config import config_path, load_yaml
 from vsm_control.model.kinematics import load_unit_jacobian
 from vsm_control.model.params import VSMParams
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 
 from ..system import LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process, start_processes, wait_until
-from .holds import ExperimentFailed, Hold
+from .holds import ExperimentFailed, Hold, StartupFailed
 from .plan import GridPoint
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
 MATCH_TIMEOUT = 10.0       # [s] for the driver's command subscriptions to match ours (a command published
                            # before DDS matched them is lost; RigState does not report the load unit's mode)
+DRAIN = 200                # callbacks taken per loop at most
+HOLD_SLACK = 5.0           # [s] a hold's readings must have arrived this long after its end
 RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
-ACTIVATE_ATTEMPTS = 3      # a failed activate (e.g. an SDO answered late on a loaded host) leaves the
-                           # driver inactive with the drives disabled; it is tried again this often
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 class ExperimentNode(Node):
@@ -87,6 +93,11 @@ class Runner:
     def _states(self):
         self._send()
         self.node.spin(0.005)
+        for _ in range(DRAIN):          # every callback that is ready: spin_once takes one
+            n = len(self.node.states)
+            self.node.spin(0.0)
+            if len(self.node.states) == n:
+                break
         while self.node.states:
             msg = self.node.states.popleft()
             self._check(msg)
@@ -122,10 +133,23 @@ class Runner:
                     collect.append(msg)
 
     def hold(self, torque) -> Hold:
+        """One hold: the readings stamped from settle_time after the command for average_time (by
+        RigState's stamps: readings still queued from before the step never count)."""
         self.load(torque)
-        self.wait(self.settings.settle_time)
+        start = _seconds(self.node.get_clock().now().to_msg()) + self.settings.settle_time
+        end = start + self.settings.average_time
+        deadline = time.monotonic() + self.settings.settle_time + self.settings.average_time + HOLD_SLACK
         msgs: list[RigState] = []
-        self.wait(self.settings.average_time, msgs)
+        done = False
+        while not done:
+            for msg in self._states():
+                stamp = _seconds(msg.header.stamp)
+                if stamp >= end:
+                    done = True
+                elif stamp >= start:
+                    msgs.append(msg)
+            if time.monotonic() > deadline:
+                raise ExperimentFailed(f"no RigState stamped after the hold's end within {HOLD_SLACK} s")
         if len(msgs) < 10:
             raise ExperimentFailed(f"only {len(msgs)} RigState readings in {self.settings.average_time} s")
         pose = np.array([[m.pitch, m.roll] for m in msgs])
@@ -147,13 +171,41 @@ class Runner:
         return holds
 
 
+def _absolute_eds(node, base: Path) -> None:
+    """Every `eds:` path (relative to the bus file's folder) made absolute, for a copy elsewhere."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key == "eds" and isinstance(value, str):
+                node[key] = str((base / value).resolve())
+            else:
+                _absolute_eds(value, base)
+    elif isinstance(node, list):
+        for item in node:
+            _absolute_eds(item, base)
+
+
+def bus_config_overlay(sdo_timeout: float, path: Path) -> Path:
+    """config/can_bus.yaml with the SDO response timeout for the simulated rig's process: on a host
+    shared with other work the simulated devices answer an SDO later than a real drive (the physics,
+    the devices and the bridge share one interpreter), and homing at activation would fail on it."""
+    source = config_path("can_bus.yaml")
+    data = load_yaml(source)
+    data["sdo"]["response_timeout"] = float(sdo_timeout)
+    _absolute_eds(data, source.parent)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("# config/can_bus.yaml with the simulated rig's SDO response timeout (written by the stiffness "
+                    "experiment)\n" + yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
 @contextmanager
 def rig_session(args, params_path: Path | None, logs: Path, say, settings, params: VSMParams):
     """Start the simulated rig and the driver, activate the driver (which homes the drives), yield a
     Runner; on exit release the load, deactivate and stop every process."""
     port = free_port()
+    overlay = ["-p", f"bus_config:={bus_config_overlay(settings.sdo_response_timeout, logs / 'can_bus_sim.yaml')}"]
     processes = [rig_process(logs, port, ros=False, truth=args.truth),
-                 remote_rig_driver_process(logs, port, rig_params=params_path)]
+                 remote_rig_driver_process(logs, port, rig_params=params_path, extra=overlay)]
     rclpy.init()
     node = ExperimentNode()
     lifecycle = LifecycleClient(node, spin=node.spin)
@@ -164,14 +216,9 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
         say("waiting for the driver ...")
         lifecycle.wait_ready(args.startup_timeout)
         if not lifecycle.transition("configure"):
-            raise ExperimentFailed(f"driver configure failed (see {logs / 'driver.log'})")
-        for attempt in range(1, ACTIVATE_ATTEMPTS + 1):
-            if lifecycle.transition("activate"):
-                break
-            reason = _logged(logs / "driver.log", "activate failed")
-            if attempt == ACTIVATE_ATTEMPTS:
-                raise ExperimentFailed(f"driver {reason}")
-            say(f"driver {reason}; retrying ({attempt}/{ACTIVATE_ATTEMPTS})")
+            raise StartupFailed(f"driver configure failed (see {logs / 'driver.log'})")
+        if not lifecycle.transition("activate"):
+            raise StartupFailed(f"driver {_logged(logs / 'driver.log', 'activate failed')}")
         active = True
 
         def enabled() -> bool:

@@ -12,7 +12,7 @@ from typing import Mapping
 
 import numpy as np
 
-from vsm_control.config import ConfigError, config_path, load_yaml, number, require
+from vsm_control.config import ConfigError, config_path, integer, load_yaml, number, require
 
 EXPERIMENT_FILE = "stiffness_experiment.yaml"
 
@@ -51,6 +51,8 @@ class ExperimentSettings:
     settle_time: float              # [s]
     average_time: float             # [s]
     arrival_tolerance: float        # [m]
+    sdo_response_timeout: float     # [s] the simulated rig's bus (runner.bus_config_overlay)
+    startup_attempts: int           # sessions started before a driver that does not come up is final
     model_tolerance: float          # [-]
     truth_tolerance: float          # [-]
     source: Path | None = None
@@ -95,6 +97,8 @@ def settings_from_mapping(data: Mapping, source: Path | None = None) -> Experime
         settle_time=_num(timing, "settle_time", "timing", positive=True),
         average_time=_num(timing, "average_time", "timing", positive=True),
         arrival_tolerance=_num(timing, "arrival_tolerance", "timing", positive=True),
+        sdo_response_timeout=_num(timing, "sdo_response_timeout", "timing", positive=True),
+        startup_attempts=integer(require(timing, "startup_attempts", "timing"), "timing.startup_attempts", lo=1, hi=10),
         model_tolerance=_num(report, "model_tolerance", "report", positive=True),
         truth_tolerance=_num(report, "truth_tolerance", "report", positive=True),
         source=source)

@@ -34,7 +34,7 @@ from vsm_control.config import ConfigError
 from vsm_control.model.params import load_params
 
 from . import evaluation, report
-from .holds import ExperimentFailed
+from .holds import ExperimentFailed, StartupFailed
 from .identification import identify
 from .plan import PlanError, make_plan
 from .settings import load_settings
@@ -104,6 +104,22 @@ def prepare(args):
     return settings, params, nominal, truth, make_plan(params, settings)
 
 
+def _measure(runner, plan, params, truth, nominal, out, rows, hold_rows) -> None:
+    """Every grid point through `runner`: holds, identification, the row (appended to `rows`)."""
+    for point in plan:
+        holds = runner.run_point(point)
+        ident = identify([h.torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
+        hold_rows += [{"grid_index": point.index, "hold": j, **report.hold_columns(h)} for j, h in enumerate(holds)]
+        report.write_holds(out / "holds.csv", hold_rows)
+        row = evaluation.point_row(point, holds, ident, params, truth, nominal)
+        rows.append(row)
+        _say(f"point {point.index + 1}/{len(plan)} pitch {point.pitch:+.3f} roll {point.roll:+.3f} "
+             f"preload {point.preload:.0f} N: K_id [{row['k_identified_pitch']:.2f}, {row['k_identified_roll']:.2f}, "
+             f"{row['k_identified_offdiag']:.2f}] model [{row['k_model_pitch']:.2f}, {row['k_model_roll']:.2f}, "
+             f"{row['k_model_offdiag']:.2f}]" + (f" true [{row['k_true_pitch']:.2f}, {row['k_true_roll']:.2f}, "
+                                                  f"{row['k_true_offdiag']:.2f}]" if truth else "") + " Nm/rad")
+
+
 def run(args) -> int:
     settings, params, nominal, truth, plan = prepare(args)
     out = args.out
@@ -112,29 +128,27 @@ def run(args) -> int:
     if args.truth is not None and args.params is None and args.executor == "ros":
         _say("--truth without --params: the driver's spring-model cross-check will likely refuse the "
              "uncalibrated rig (calibrate first: ./vsm calibrate --truth T --out C)")
-    if args.executor == "direct":
-        from .direct import DirectRunner
-        session = nullcontext(DirectRunner(args.truth, params, settings, _say))
-    else:
+    def session():
+        if args.executor == "direct":
+            from .direct import DirectRunner
+            return nullcontext(DirectRunner(args.truth, params, settings, _say))
         from .runner import rig_session
-        session = rig_session(args, args.params, logs, _say, settings, params)
+        return rig_session(args, args.params, logs, _say, settings, params)
     per_point = sum(len(p.torques) for p in plan) * (settings.settle_time + settings.average_time)
     _say(f"{len(plan)} grid points, {len(settings.pattern)} holds each: about {per_point / 60:.1f} min of holds")
     t0 = time.monotonic()
     rows, hold_rows = [], []
-    with session as runner:
-        for point in plan:
-            holds = runner.run_point(point)
-            ident = identify([h.torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
-            hold_rows += [{"grid_index": point.index, "hold": j, **report.hold_columns(h)} for j, h in enumerate(holds)]
-            report.write_holds(out / "holds.csv", hold_rows)
-            row = evaluation.point_row(point, holds, ident, params, truth, nominal)
-            rows.append(row)
-            _say(f"point {point.index + 1}/{len(plan)} pitch {point.pitch:+.3f} roll {point.roll:+.3f} "
-                 f"preload {point.preload:.0f} N: K_id [{row['k_identified_pitch']:.2f}, {row['k_identified_roll']:.2f}, "
-                 f"{row['k_identified_offdiag']:.2f}] model [{row['k_model_pitch']:.2f}, {row['k_model_roll']:.2f}, "
-                 f"{row['k_model_offdiag']:.2f}]" + (f" true [{row['k_true_pitch']:.2f}, {row['k_true_roll']:.2f}, "
-                                                      f"{row['k_true_offdiag']:.2f}]" if truth else "") + " Nm/rad")
+    for attempt in range(1, settings.startup_attempts + 1):
+        try:
+            with session() as runner:
+                _measure(runner, plan, params, truth, nominal, out, rows, hold_rows)
+            break
+        except StartupFailed as exc:
+            if attempt == settings.startup_attempts:
+                raise
+            _say(f"{exc}; starting the processes again ({attempt}/{settings.startup_attempts})")
+    duration = time.monotonic() - t0
+
     duration = time.monotonic() - t0
     report.write_csv(out / "stiffness_map.csv", rows, truth is not None)
     pngs = [report.plot_map(out / "k_map_model.png", rows, "model", "model")]
