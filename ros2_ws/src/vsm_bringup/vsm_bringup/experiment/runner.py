@@ -30,7 +30,8 @@ from vsm_control.model.kinematics import load_unit_jacobian
 from vsm_control.model.params import VSMParams
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 
-from ..system import LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process, start_processes, wait_until
+from ..system import (LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process,
+                      rig_with_driver_process, start_processes, wait_until)
 from .holds import ExperimentFailed, Hold, StartupFailed
 from .plan import GridPoint
 
@@ -202,10 +203,13 @@ def bus_config_overlay(sdo_timeout: float, path: Path) -> Path:
 def rig_session(args, params_path: Path | None, logs: Path, say, settings, params: VSMParams):
     """Start the simulated rig and the driver, activate the driver (which homes the drives), yield a
     Runner; on exit release the load, deactivate and stop every process."""
-    port = free_port()
     overlay = ["-p", f"bus_config:={bus_config_overlay(settings.sdo_response_timeout, logs / 'can_bus_sim.yaml')}"]
-    processes = [rig_process(logs, port, ros=False, truth=args.truth),
-                 remote_rig_driver_process(logs, port, rig_params=params_path, extra=overlay)]
+    if getattr(args, "rig", "process") == "in-driver":
+        processes = [rig_with_driver_process(logs, extra=overlay, truth=args.truth, rig_params=params_path)]
+    else:
+        port = free_port()
+        processes = [rig_process(logs, port, ros=False, truth=args.truth),
+                     remote_rig_driver_process(logs, port, rig_params=params_path, extra=overlay)]
     rclpy.init()
     node = ExperimentNode()
     lifecycle = LifecycleClient(node, spin=node.spin)
