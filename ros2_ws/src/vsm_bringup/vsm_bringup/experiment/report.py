@@ -87,9 +87,15 @@ def plot_map(path: Path, rows: list[dict], reference: str, label: str) -> Path:
             pitches, rolls, z = _grid(rows, key, s)
             err = key.startswith("err_")
             z = 100.0 * z if err else z
-            lim = np.nanmax(np.abs(z)) if np.isfinite(z).any() else 1.0
+            if err:
+                lim = np.nanmax(np.abs(z)) if np.isfinite(z).any() else 1.0
+                vmin, vmax = -lim, lim
+            else:       # identified and reference of one entry on one colour scale
+                entry = key.rsplit("_", 1)[1]
+                both = np.concatenate([_grid(rows, f"k_{w}_{entry}", s)[2].ravel() for w in ("identified", reference)])
+                vmin, vmax = (np.nanmin(both), np.nanmax(both)) if np.isfinite(both).any() else (None, None)
             im = ax.imshow(z, origin="lower", aspect="auto", cmap="coolwarm" if err else "viridis",
-                           vmin=-lim if err else None, vmax=lim if err else None,
+                           vmin=vmin, vmax=vmax,
                            extent=(-0.5, len(pitches) - 0.5, -0.5, len(rolls) - 0.5))
             for i in range(len(rolls)):
                 for j in range(len(pitches)):
