@@ -32,7 +32,7 @@ timing:
                                # friction's creep (F/v_eps over the spring rate) ~0.2 s
   average_time: 2.0            # [s] readings averaged per hold (RigState at ~83-100 Hz)
   arrival_tolerance: 2.0e-5    # [m] every actuator this close to its target before the steps start
-  sdo_response_timeout: 1.5    # [s] the simulated rig's SDO answers on a shared, loaded host (can_bus.yaml: 0.3 s
+  sdo_response_timeout: 5.0    # [s] the simulated rig's SDO answers on a shared, loaded host (can_bus.yaml: 0.3 s
                                # for real drives); homing at activation fails on a late answer otherwise
   startup_attempts: 4          # fresh rig and driver processes when the driver does not come up (configure or
                                # activate failed: nothing has moved); the last failure is final (exit 1)

@@ -216,13 +216,17 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
     active = False
     runner = Runner(node, params, settings, say)
     try:
-        start_processes(processes, args.startup_timeout)
-        say("waiting for the driver ...")
-        lifecycle.wait_ready(args.startup_timeout)
-        if not lifecycle.transition("configure"):
-            raise StartupFailed(f"driver configure failed (see {logs / 'driver.log'})")
-        if not lifecycle.transition("activate"):
-            raise StartupFailed(f"driver {_logged(logs / 'driver.log', 'activate failed')}")
+        try:
+            start_processes(processes, args.startup_timeout)
+            say("waiting for the driver ...")
+            lifecycle.wait_ready(args.startup_timeout)
+            if not lifecycle.transition("configure", args.startup_timeout):
+                raise StartupFailed(f"driver configure failed (see {logs / 'driver.log'})")
+            # homing at activate: SDOs of up to sdo_response_timeout each
+            if not lifecycle.transition("activate", args.startup_timeout + 10 * settings.sdo_response_timeout):
+                raise StartupFailed(f"driver {_logged(logs / 'driver.log', 'activate failed')}")
+        except TimeoutError as exc:
+            raise StartupFailed(f"the driver did not come up: {exc}") from None
         active = True
 
         def enabled() -> bool:

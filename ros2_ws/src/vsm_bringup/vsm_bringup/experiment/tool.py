@@ -111,7 +111,9 @@ def _measure(runner, plan, params, truth, nominal, out, rows, hold_rows) -> None
     """Every grid point through `runner`: holds, identification, the row (appended to `rows`)."""
     for point in plan:
         holds = runner.run_point(point)
-        ident = identify([h.torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
+        # the torque the control unit's load cells measured (J_lu^T F_lu), not the commanded one: the
+        # drives' force command has a resolution of its own (percents of a 0.2-0.6 Nm step)
+        ident = identify([h.measured_torque for h in holds], [h.pose for h in holds], [h.pose_sem for h in holds])
         hold_rows += [{"grid_index": point.index, "hold": j, **report.hold_columns(h)} for j, h in enumerate(holds)]
         report.write_holds(out / "holds.csv", hold_rows)
         row = evaluation.point_row(point, holds, ident, params, truth, nominal)
