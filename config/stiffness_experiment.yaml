@@ -15,10 +15,12 @@ steps:
   # Step size: the thesis applied 0.1 Nm (in a noise-free simulation). On the rig 0.1 Nm deflects a
   # K ~ 800 Nm/rad ankle by 1.3e-4 rad: less than one quantum of the 15-bit angle sensors
   # (1.92e-4 rad, noise 2e-4 rad std). Each step is instead sized to deflect the ankle by
-  # `deflection` (~13 quanta) at the model's K of that axis, within [min_torque, max_torque]: a hold's
-  # mean of ~170 readings then resolves the pose to ~2e-5 rad, K to ~0.5 %, while the deflection stays
-  # small enough (O(dx^2) ~ 1e-4 relative) for K(x) to be linear over it.
-  deflection: 0.0025           # [rad]
+  # `deflection` (~26 quanta) at the model's K of that axis, within [min_torque, max_torque]: a hold's
+  # mean of ~120 readings then resolves the pose to ~2e-5 rad (0.3 % of K), and the measured torque
+  # (control-unit load cells, 0.5 N noise: ~0.004 Nm per hold mean) to ~0.5 % of a 0.36 Nm step
+  # (K ~ 70 Nm/rad, no preload), while the deflection stays small enough (O(dx^2) ~ 1e-4 relative)
+  # for K(x) to be linear over it.
+  deflection: 0.005            # [rad]
   min_torque: 0.1              # [Nm]
   max_torque: 5.0              # [Nm] (leg forces of the control unit stay far below its 500 N)
   # Holds: multipliers of the pitch and roll torque step [-, -]. Symmetric steps about zero (the

@@ -6,7 +6,8 @@ of --params. No controller: the experiment holds the actuator lengths itself (Ac
 re-sent every COMMAND_PERIOD under the driver's 0.1 s watchdog) so that K is measured at fixed q_a,
 and the control unit applies the torque steps (LoadCommand MODE_TORQUE). Per grid point:
   1. LoadCommand torque 0 (the ankle free), actuators ramped to the plan's lengths at move_speed;
-  2. per hold: LoadCommand torque t_j, settle_time, then average_time of RigState readings: their
+  2. per hold: LoadCommand torque t_j; once the measured torque shows it, settle_time, then
+     average_time of RigState readings (by their stamps): their
      mean pose, its standard error, mean q_a, the control unit's measured torque J_lu^T F_lu;
   3. identification (vsm_bringup.experiment.identification).
 A driver fault, a rejected command or the drives disabled stop the run (ExperimentFailed).
@@ -38,9 +39,11 @@ from .plan import GridPoint
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
 MATCH_TIMEOUT = 10.0       # [s] for the driver's command subscriptions to match ours (a command published
                            # before DDS matched them is lost; RigState does not report the load unit's mode)
+ARRIVAL_READINGS = 10      # readings averaged to decide that the commanded torque has arrived
+ARRIVAL_TOLERANCE = 0.1    # [-] of the torque step: the measured torque that close to the command
 DRAIN = 200                # callbacks taken per loop at most
-HOLD_SLACK = 5.0           # [s] a hold's readings must have arrived this long after its end
-RAMP_SLACK = 5.0           # [s] beyond distance / speed before a ramp counts as stalled
+HOLD_SLACK = 30.0          # [s] a hold's readings must have arrived this long after its end
+RAMP_SLACK = 30.0          # [s] beyond distance / speed before a ramp counts as stalled
 
 
 def _seconds(stamp) -> float:
@@ -69,6 +72,7 @@ class Runner:
         self._last = -math.inf
         self._rejected: int | None = None
         self.torque: list | None = None
+        self.last_step = np.zeros(2)
 
     def _send(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -124,7 +128,8 @@ class Runner:
                 if np.max(np.abs(np.array(msg.actuator_positions) - self.goal)) < self.settings.arrival_tolerance:
                     return
         rs = self.node.rig_state
-        raise ExperimentFailed(f"actuators did not reach {self.goal.tolist()} m (at {list(rs.actuator_positions)} m)")
+        raise ExperimentFailed(f"actuators did not reach {self.goal.tolist()} m (at {[float(v) for v in rs.actuator_positions]} m; "
+                               f"holding {rs.holding}, authority {rs.command_authority!r}, rejected {rs.commands_rejected})")
 
     def wait(self, duration: float, collect: list | None = None) -> None:
         deadline = time.monotonic() + duration
@@ -133,24 +138,41 @@ class Runner:
                 if collect is not None:
                     collect.append(msg)
 
+    def _torque(self, msg: RigState) -> np.ndarray:
+        """The control unit's torque on the end-effector from its load cells, J_lu^T F_lu [Nm]."""
+        return load_unit_jacobian(self.params.load_unit, (msg.pitch, msg.roll)).T @ np.array(msg.load_unit_forces)
+
     def hold(self, torque) -> Hold:
-        """One hold: the readings stamped from settle_time after the command for average_time (by
-        RigState's stamps: readings still queued from before the step never count)."""
+        """One hold: the torque commanded; once the control unit's measured torque has reached it
+        (the mean of ARRIVAL_READINGS readings within ARRIVAL_TOLERANCE of the step: the feedback
+        may lag the command on a loaded host), the readings stamped from settle_time after that
+        reading for average_time."""
         self.load(torque)
-        start = _seconds(self.node.get_clock().now().to_msg()) + self.settings.settle_time
-        end = start + self.settings.average_time
+        target = np.array(torque, dtype=float)
+        tol = ARRIVAL_TOLERANCE * max(float(np.max(np.abs(target))), float(np.max(self.last_step)))
+        recent: deque = deque(maxlen=ARRIVAL_READINGS)
         deadline = time.monotonic() + self.settings.settle_time + self.settings.average_time + HOLD_SLACK
+        start = end = None
         msgs: list[RigState] = []
-        done = False
-        while not done:
+        while True:
             for msg in self._states():
                 stamp = _seconds(msg.header.stamp)
-                if stamp >= end:
-                    done = True
+                if start is None:
+                    recent.append(self._torque(msg))
+                    if len(recent) == recent.maxlen and np.max(np.abs(np.mean(recent, axis=0) - target)) <= tol:
+                        start = stamp + self.settings.settle_time
+                        end = start + self.settings.average_time
+                elif stamp >= end:
+                    break
                 elif stamp >= start:
                     msgs.append(msg)
-            if time.monotonic() > deadline:
-                raise ExperimentFailed(f"no RigState stamped after the hold's end within {HOLD_SLACK} s")
+            else:
+                if time.monotonic() > deadline:
+                    what = "the commanded torque" if start is None else "the hold's end"
+                    raise ExperimentFailed(f"no RigState showing {what} within {HOLD_SLACK} s beyond the hold "
+                                           f"(commanded {target.tolist()} Nm)")
+                continue
+            break
         if len(msgs) < 10:
             raise ExperimentFailed(f"only {len(msgs)} RigState readings in {self.settings.average_time} s")
         pose = np.array([[m.pitch, m.roll] for m in msgs])
@@ -165,6 +187,7 @@ class Runner:
                     np.array([m.leg_forces for m in msgs]).mean(axis=0), tuple(msgs[-1].homed), n)
 
     def run_point(self, point: GridPoint) -> list[Hold]:
+        self.last_step = np.abs(point.torque_step)
         self.load((0.0, 0.0))
         self.ramp(point.actuator_lengths)
         holds = [self.hold(t) for t in point.torques]
