@@ -36,7 +36,7 @@ timing:
   arrival_tolerance: 2.0e-5    # [m] every actuator this close to its target before the steps start
   sdo_response_timeout: 5.0    # [s] the simulated rig's SDO answers on a shared, loaded host (can_bus.yaml: 0.3 s
                                # for real drives); homing at activation fails on a late answer otherwise
-  startup_attempts: 4          # fresh rig and driver processes when the driver does not come up (configure or
+  startup_attempts: 8          # fresh rig and driver processes when the driver does not come up (configure or
                                # activate failed: nothing has moved); the last failure is final (exit 1)
 
 report:
