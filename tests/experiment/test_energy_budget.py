@@ -93,3 +93,23 @@ def test_smooth_is_a_centred_average():
     t = np.arange(11) * 0.1
     y = np.arange(11, dtype=float)
     np.testing.assert_allclose(smooth(t, y, 0.2)[1:-1], y[1:-1])        # linear: unchanged inside
+
+
+def test_demo_report_carries_the_budget_beside_the_thesis_figure():
+    """report.add_energy_budgets on demo rows (the CSV's columns): a 5 Nm load moved 0.2 rad in 2 s
+    with the actuators still gives rigid work 1 J and no actuator work; the table names the thesis's
+    1185 W."""
+    from vsm_bringup.demo import report
+
+    params = load_params()
+    rows = [{"time": 0.02 * i, "setpoint_pitch": 0.1 * 0.02 * i, "setpoint_roll": 0.0, "load_torque_pitch": 5.0,
+             "load_torque_roll": 0.0, **{f"measured_leg_force_{j}": 50.0 for j in (1, 2, 3)},
+             **{f"measured_v_a_{j}": 0.0 for j in (1, 2, 3)}, **{f"measured_q_f_{j}": -0.001 for j in (1, 2, 3)},
+             "measured_pitch": 0.0, "measured_roll": 0.0} for i in range(101)]
+    summaries = {"energy_optimal": report.phase_summary(rows)}
+    report.add_energy_budgets(summaries, {"energy_optimal": rows}, params)
+    b = summaries["energy_optimal"]["energy_budget"]
+    assert b["rigid_work_positive_J"] == pytest.approx(1.0, rel=1e-6)
+    assert b["actuator_work_positive_J"] == 0.0 and b["spring_energy_stored_J"] == pytest.approx(0.0, abs=1e-12)
+    table = report.summary_table(summaries, 0.05, 63.0)
+    assert "energy budget over the stance" in table and "1185 W" in table
