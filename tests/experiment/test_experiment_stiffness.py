@@ -7,9 +7,8 @@ python-can-remote bridge and DDS, the torque steps of the control unit, the iden
     10 N seal friction, sensor offsets and gains) with an exact calibration of it as --params
     (support.truth_calibration): identified K agrees with the truth's K within 3 %, while the
     nominal rig.yaml's model misses it by more (the "before calibration" column).
-One grid point each keeps a test at a few minutes on a loaded host (on this shared host a second
-point's holds see the rig's feedback lag by seconds, see the report; the direct executor runs the
-full grid). Each test has its own
+One grid point each keeps a test at a few minutes on a loaded host (startup retried, holds that wait
+for the measured torque); the CLI runs the full grid. Each test has its own
 ROS domain (support.cli.domain_for)."""
 from __future__ import annotations
 
