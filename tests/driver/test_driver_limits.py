@@ -119,7 +119,6 @@ def test_recover_from_a_force_fault_moves_out_slowly_and_only_toward_the_admissi
     then refuses to move toward more force, moves back at recovery_velocity, and once inside every
     limit the driver runs normally again."""
     with rig_and_driver() as h:
-        from vsm_control.driver.soft_limits import SoftLimits
         law = h.limits.params.laws[0]
         soft = h.cycle.guard.soft
         h.cycle.guard.soft = None

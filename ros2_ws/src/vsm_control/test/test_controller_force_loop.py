@@ -43,7 +43,7 @@ def test_corrected_command_realises_the_preload_shift_and_no_torque(params, limi
     loop = ForceLoop(params, ForceLoopConfig(enabled=True), limits)
     c = 40.0
     q_a = loop.corrected_lengths(solution, c)
-    tau = np.array([law.force(l - q) for law, l, q in zip(params.laws, solution.leg_lengths, q_a)])
+    tau = np.array([law.force(length - q) for law, length, q in zip(params.laws, solution.leg_lengths, q_a)])
     n = np.asarray(solution.kernel_direction)
     assert np.allclose(tau, np.asarray(solution.leg_forces) + c * n, atol=1e-6)        # [N]
     torque = kinematics.torque_from_leg_forces(params, solution.pose, tau)

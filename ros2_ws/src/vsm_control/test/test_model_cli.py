@@ -11,7 +11,6 @@ import pytest
 from vsm_control.model import cli
 from vsm_control.model import kinematics as K
 from vsm_control.model import params as P
-from vsm_control.model import spring as S
 
 REQUIRED = {"status", "pose", "external_torque", "actuator_lengths", "spring_deflections", "leg_forces",
             "stiffness_matrix", "stiffness_eigenvalues", "params", "residuals", "iterations"}

@@ -74,7 +74,7 @@ def test_equal_overrides_are_bit_identical_to_the_common_spring():
 
 def _torque(p, pose, q_a):
     lengths, jac, _ = Kin.leg_geometry(p, pose)
-    tau = [S.spring_force(sp, l - q) for sp, l, q in zip(p.springs, lengths, q_a)]
+    tau = [S.spring_force(sp, length - q) for sp, length, q in zip(p.springs, lengths, q_a)]
     return jac.T @ np.array(tau)
 
 
@@ -135,7 +135,8 @@ def test_round_trip_load_dump_load(tmp_path, three):
     assert P.params_to_dict(q) == P.params_to_dict(p)
     assert "imperfections" not in P.params_to_dict(p)  # the truth is never written back
     # the default rig round-trips too, with the same spring object in every leg
-    d = P.load_params(); path.write_text(yaml.safe_dump(P.params_to_dict(d)))
+    d = P.load_params()
+    path.write_text(yaml.safe_dump(P.params_to_dict(d)))
     back = P.load_params(path)
     assert back.has_common_spring and back.spring == d.spring and back.calibration.is_ideal
     assert "legs" not in P.params_to_dict(d)["spring"] and "calibration" not in P.params_to_dict(d)

@@ -124,7 +124,10 @@ def test_no_pdo_before_operational_then_one_tpdo_per_sync(bench):
 def test_cia402_state_machine_over_sdo(bench):
     bench.start()
     node = bench.drive_node(2)
-    sw = lambda: node.sdo[0x6041].raw
+
+    def sw():
+        return node.sdo[0x6041].raw
+
     assert sw() & 0x4F == 0x40                                   # SWITCH ON DISABLED
     steps = [(0x06, cia402.READY_TO_SWITCH_ON, 0x21), (0x07, cia402.SWITCHED_ON, 0x23),
              (0x0F, cia402.OPERATION_ENABLED, 0x27), (0x02, cia402.QUICK_STOP_ACTIVE, 0x07),

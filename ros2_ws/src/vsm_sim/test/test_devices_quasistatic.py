@@ -35,7 +35,7 @@ def test_braked_load_unit_holds_the_pose_and_carries_the_springs(params):
     assert np.allclose(rig.actuator_positions, target, atol=1e-12)
     assert np.allclose(rig.pose, 0.0, atol=1e-12)                 # rigid braked legs
     lengths = kinematics.leg_lengths(params, rig.pose)
-    assert np.allclose(rig.leg_forces, [params.spring.law.force(l - q) for l, q in zip(lengths, target)])
+    assert np.allclose(rig.leg_forces, [params.spring.law.force(length - q) for length, q in zip(lengths, target)])
     assert rig.equilibrium_residual() < 1e-9
 
 

@@ -136,7 +136,7 @@ def run(args) -> int:
     rows = parameter_rows(result, truth_theta)
     extra.update({"tare": tare.to_dict(), "experiment_seconds": experiment_s, "total_seconds": time.monotonic() - t0,
                   "experiment_log": log, "calibrated_file": str(out), "executor": args.executor})
-    timing = [f"", f"experiment {experiment_s:.1f} s, fit {result.seconds:.1f} s"]
+    timing = ["", f"experiment {experiment_s:.1f} s, fit {result.seconds:.1f} s"]
     write_summary(report_dir / "summary.txt", report_dir / "summary.json", result, rows, extra, timing + extra_lines)
     png = plot_report(report_dir / "report.png", result, nominal_theta(nominal, tare), rows)
     print((report_dir / "summary.txt").read_text())

@@ -57,17 +57,6 @@ def pose_violation(limits: Limits, beta: float, gamma: float) -> str | None:
     return None
 
 
-def _stroke_limits(params: VSMParams, limits: Limits, spring_stroke_limits) -> tuple:
-    s = float(limits.max_spring_stroke)
-    if spring_stroke_limits is None:
-        return (s, s, s)
-    per_leg = _vec(spring_stroke_limits, 3, "spring_stroke_limits", "m")
-    for i, v in enumerate(per_leg):
-        if not v > 0.0:
-            raise ValueError(f"spring_stroke_limits[{i}]: must be > 0, got {v!r}")
-    return tuple(min(s, v) for v in per_leg)
-
-
 class LimitTable:
     """Everything the inverse solver needs from the limits, as plain floats, computed once per
     (spring laws, limits, spring stroke limits) and cached (limit_table):
