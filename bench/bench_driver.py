@@ -20,13 +20,14 @@ time, which on this shared VM changes from minute to minute and bounds what any 
 
 Figures (flat keys, merged into bench/results.json as driver.<key>):
   cycle_hz, complete_fraction, period_err_us_{median,p99,max}, frames_per_cycle, bits_per_cycle,
-  rig_state_rate_hz (RigState / joint_states rate of both runs), bus_load_fraction, rate_vs_bus_limit (achieved rate / bus-limited rate at 1 Mbit/s, worst-case
-  stuffing), cpu_cores (process CPU / wall), ros_side (1 if the ROS side ran), the same with _1khz,
+  rig_state_rate_hz (RigState / joint_states rate of both runs), bus_load_fraction, rate_vs_bus_limit
+  (achieved rate / bus-limited rate at 1 Mbit/s, worst-case stuffing), cpu_cores (process CPU /
+  wall), ros_side (1 if the ROS side ran), the same with _1khz,
   wake_margin_us_{median,max} (the cycle's adaptive wake margin, vsm_control.driver.timing),
   plus the context: timer_baseline_p99_us (the driver's deadline waiter with no work, same run),
-  host_wake_late_us_{median,p99,max} (the probe process), loadavg_1min at the start and cpu_steal_fraction (the hypervisor's share of
-  the machine's CPU time during the run: this is a shared VM). Period error = |actual - ideal
-  SYNC send time|.
+  host_wake_late_us_{median,p99,max} (the probe process), loadavg_1min at the start and
+  cpu_steal_fraction (the hypervisor's share of the machine's CPU time during the run: this is a
+  shared VM). Period error = |actual - ideal SYNC send time|.
 The driver's own cost (issue 14), each also per trial:
   cycle_cpu_us_{median,p99}, cycle_cpu_share_p99   the cycle thread's CPU time per cycle
       (time.thread_time_ns from the deadline to the end of its work: feedback decoding, checks,

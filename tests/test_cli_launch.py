@@ -18,7 +18,8 @@ pytestmark = pytest.mark.integration
 POSE_TOL = 3e-3            # [rad]
 START_TIMEOUT = 60.0       # [s] launch, DDS discovery, CANopen configure + enable
 MOVE_TIMEOUT = 30.0        # [s]
-FREE_ANKLE = "{header: {stamp: now, frame_id: cli}, mode: 1, torque: [0.0, 0.0]}"    # LoadCommand MODE_TORQUE, zero torque
+# LoadCommand MODE_TORQUE, zero torque
+FREE_ANKLE = "{header: {stamp: now, frame_id: cli}, mode: 1, torque: [0.0, 0.0]}"
 CLAIM_LOAD_UNIT = "{client_id: cli, action: 0, resources: 2}"     # CommandAuthority: claim the load unit as 'cli'
 
 

@@ -30,7 +30,8 @@ def node():
 
 
 def test_every_parameter_has_a_descriptor_and_the_yaml_value(node):
-    yaml_values = yaml.safe_load(config_path("controller.yaml", package="vsm_bringup").read_text())["/**"]["ros__parameters"]
+    yaml_text = config_path("controller.yaml", package="vsm_bringup").read_text()
+    yaml_values = yaml.safe_load(yaml_text)["/**"]["ros__parameters"]
     names = ["force_loop", *force_params.LOOP_PARAMETERS, *force_params.ESTIMATOR_PARAMETERS,
              "stiffness_estimate_rate", "stiffness_estimate_min_samples", "stiffness_estimate_average_samples"]
     for name in names:

@@ -41,8 +41,8 @@ CLI_TIMEOUT = 900.0        # [s] a generous deadline on a loaded host (about 30 
 def moderate(tmp_path_factory):
     out = tmp_path_factory.mktemp("calibrate_moderate")
     calibrated, report = out / "calibrated.yaml", out / "report"
-    proc = subprocess.run([executable("vsm_bringup", "calibrate"), "--executor", "direct", "--truth", str(TRUTH_MODERATE),
-                           "--out", str(calibrated), "--report", str(report)],
+    proc = subprocess.run([executable("vsm_bringup", "calibrate"), "--executor", "direct",
+                           "--truth", str(TRUTH_MODERATE), "--out", str(calibrated), "--report", str(report)],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=CLI_TIMEOUT)
     print(proc.stdout[-4000:])
     return proc, calibrated, report
@@ -125,7 +125,8 @@ def test_bad_input_is_refused_with_the_reason_before_anything_runs(moderate, tmp
     already calibrated (the driver would report corrected readings), a settings file with a bad field."""
     _, calibrated, _ = moderate
     bad_settings = tmp_path / "calibration.yaml"
-    bad_settings.write_text((REPO / "config/calibration.yaml").read_text().replace("sweep_speed: 0.025", "sweep_speed: -1"))
+    bad_settings.write_text((REPO / "config/calibration.yaml").read_text()
+                            .replace("sweep_speed: 0.025", "sweep_speed: -1"))
     cases = [(["--truth", str(tmp_path / "none.yaml")], "none.yaml"),
              (["--nominal", str(calibrated)], "already carries a calibration"),
              (["--settings", str(bad_settings)], "experiment.sweep_speed")]

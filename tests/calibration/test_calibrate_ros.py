@@ -72,7 +72,8 @@ def test_ros_executor_sweeps_and_records_the_rig(tmp_path):
     samples = buffer.freeze()
     assert turned, "the sweep should turn at the stop force before the deflection cap"
     leg_force = samples.forces[:, sweep.leg]
-    assert -settings.experiment.stop_force - TURN_OVERSHOOT < leg_force.min() < -settings.experiment.stop_force + TURN_OVERSHOOT
+    stop_force = settings.experiment.stop_force
+    assert -stop_force - TURN_OVERSHOOT < leg_force.min() < -stop_force + TURN_OVERSHOOT
     np.testing.assert_allclose(final, step.actuators, atol=5e-5)
     speed = np.abs(segment_rates(samples, samples.actuator_positions)[:, sweep.leg])
     assert abs(np.median(speed[speed > 0.5 * settings.experiment.sweep_speed]) - settings.experiment.sweep_speed) \

@@ -42,7 +42,8 @@ def test_row_is_the_truths_stiffness_at_that_configuration(evaluator):
     q_true = kinematics.leg_lengths(truth.params, pose_true) - q_f
     imp = truth.imperfections
     cal = evaluator.params.calibration.angle_offset        # RigState's pose: corrected by the rig file
-    rs = SimpleNamespace(pitch=pose_true[0] + imp.angle_offset[0] - cal[0], roll=pose_true[1] + imp.angle_offset[1] - cal[1],
+    rs = SimpleNamespace(pitch=pose_true[0] + imp.angle_offset[0] - cal[0],
+                         roll=pose_true[1] + imp.angle_offset[1] - cal[1],
                          actuator_positions=q_true + np.array(imp.encoder_offset[:3]), homed=[False] * 5)
     k = stiffness(truth.params, pose_true, q_true).matrix
     row = evaluator.row(rs)

@@ -39,14 +39,16 @@ class TruthExtremes:
         self.force = np.fmax(self.force, m.peak_abs_leg_forces)
         self.pressure = np.fmax(self.pressure, m.peak_chamber_pressures)
         self.speed = np.fmax(self.speed, m.peak_abs_actuator_speeds)
-        self.q_min, self.q_max = np.fmin(self.q_min, m.actuator_positions_min), np.fmax(self.q_max, m.actuator_positions_max)
+        self.q_min = np.fmin(self.q_min, m.actuator_positions_min)
+        self.q_max = np.fmax(self.q_max, m.actuator_positions_max)
         self.pose_min, self.pose_max = np.fmin(self.pose_min, m.pose_min), np.fmax(self.pose_max, m.pose_max)
         self.load_force = np.fmax(self.load_force, m.peak_abs_load_unit_forces)
         self.messages += 1
 
     def summary(self) -> str:
         return (f"true maxima over {self.messages} messages: |F| {np.round(self.force, 1).tolist()} N, "
-                f"p {np.round(self.pressure / 1e5, 3).tolist()} bar, |v| {np.round(self.speed * 1e3, 2).tolist()} mm/s, "
+                f"p {np.round(self.pressure / 1e5, 3).tolist()} bar, "
+                f"|v| {np.round(self.speed * 1e3, 2).tolist()} mm/s, "
                 f"q_a [{np.round(self.q_min, 5).tolist()}, {np.round(self.q_max, 5).tolist()}] m, "
                 f"pose [{np.round(self.pose_min, 4).tolist()}, {np.round(self.pose_max, 4).tolist()}] rad, "
                 f"load |f| {np.round(self.load_force, 1).tolist()} N")

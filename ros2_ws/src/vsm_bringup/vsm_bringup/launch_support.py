@@ -58,9 +58,9 @@ def common_arguments(driver_params: str, autostart_default: str) -> list:
         DeclareLaunchArgument("controller_params", default_value=str(cfg / "controller.yaml"),
                               description="ROS parameter file of the controller (keyed /**)"),
         DeclareLaunchArgument("rig_params", default_value="",
-                              description="rig parameters of the driver and the controller (config/rig.yaml format, e.g. "
-                                          "a calibrated file from `./vsm calibrate`); empty: rig.yaml from "
-                                          "$VSM_CONFIG_DIR or the installed config"),
+                              description="rig parameters of the driver and the controller (config/rig.yaml "
+                                          "format, e.g. a calibrated file from `./vsm calibrate`); empty: rig.yaml "
+                                          "from $VSM_CONFIG_DIR or the installed config"),
         DeclareLaunchArgument("use_robot_state_publisher", default_value="true" if installed(RSP_PACKAGE) else "false",
                               choices=["true", "false"],
                               description="start robot_state_publisher with the rig's URDF (TF for RViz); the "
@@ -79,7 +79,8 @@ def driver_node(extra_parameters: dict) -> LifecycleNode:
 def controller_node() -> Node:
     return Node(package="vsm_control", executable="controller", name=CONTROLLER_NODE,
                 namespace=LaunchConfiguration("namespace"),
-                parameters=[LaunchConfiguration("controller_params"), {"rig_params": LaunchConfiguration("rig_params")}],
+                parameters=[LaunchConfiguration("controller_params"),
+                            {"rig_params": LaunchConfiguration("rig_params")}],
                 output="screen", emulate_tty=True)
 
 

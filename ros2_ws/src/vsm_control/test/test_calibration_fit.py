@@ -42,7 +42,8 @@ def test_parameters_within_their_reported_std(solved):
     _, theta, _, res = solved
     z = (res.theta - theta) / res.std
     worst = int(np.argmax(np.abs(z)))
-    assert np.max(np.abs(z)) <= 4.0, f"{NAMES[worst]}: error {res.theta[worst] - theta[worst]:.3g}, std {res.std[worst]:.3g}"
+    assert np.max(np.abs(z)) <= 4.0, (f"{NAMES[worst]}: error {res.theta[worst] - theta[worst]:.3g}, "
+                                      f"std {res.std[worst]:.3g}")
     assert 0.2 <= float(np.mean(z ** 2)) <= 2.0
 
 

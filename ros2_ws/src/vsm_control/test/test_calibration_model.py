@@ -40,7 +40,8 @@ def test_vectorised_geometry_matches_the_model(convention, off_axis):
         np.testing.assert_allclose(lengths[k], kinematics.leg_lengths(p, pose), rtol=0, atol=1e-15)
         np.testing.assert_allclose(jac[k], kinematics.jacobian_pinv(p, pose), rtol=0, atol=1e-15)
     lu = p.load_unit
-    lengths, jac = leg_lengths_and_jacobians(lu.u - lu.base_points, lu.platform_points, poses, convention == "intrinsic")
+    lengths, jac = leg_lengths_and_jacobians(lu.u - lu.base_points, lu.platform_points, poses,
+                                             convention == "intrinsic")
     for k, pose in enumerate(poses):
         np.testing.assert_allclose(jac[k], kinematics.load_unit_jacobian(lu, pose), rtol=0, atol=1e-15)
 

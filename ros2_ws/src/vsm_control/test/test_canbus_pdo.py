@@ -10,7 +10,8 @@ import pytest
 
 from vsm_control.canbus import cia402
 from vsm_control.canbus.config import PdoEntry, load_bus_config
-from vsm_control.canbus.pdo import PdoLayout, PdoLayoutError, entry_from_mapping_value, layout_from_entries, mapping_value
+from vsm_control.canbus.pdo import (PdoLayout, PdoLayoutError, entry_from_mapping_value, layout_from_entries,
+                                    mapping_value)
 from vsm_control.canbus.scaling import INT16_RANGE, ScalingError, from_counts, sensor_counts_saturated, to_counts
 
 

@@ -197,7 +197,8 @@ def test_demo_stance_roll_error_does_not_depend_on_the_first_measured_preload(pa
     errs = {s0: np.array([sol.stiffness_matrix[1, 1] / DEMO_TARGETS[1] - 1.0 for sol, _ in run])
             for s0, run in runs.items()}
     diff = np.abs(errs[3.0] - errs[-3.0])
-    print("per-point roll error difference between +3 N and -3 N first measurement: max %.3g (rms error %.2f %% / %.2f %%)"
+    print("per-point roll error difference between +3 N and -3 N first measurement: "
+          "max %.3g (rms error %.2f %% / %.2f %%)"
           % (diff.max(), 100 * np.sqrt(np.mean(errs[3.0] ** 2)), 100 * np.sqrt(np.mean(errs[-3.0] ** 2))))
     assert diff.max() < 1e-6  # relative roll stiffness error, per stance point
     # outside the branch transitions the controller is on the global minimum of the fit

@@ -122,7 +122,8 @@ def test_pose_offset_integrates_is_bounded_and_stays_in_the_work_range(params, l
 def test_off_means_the_feed_forward_solution_and_switching_resets(params, limits, solution):
     loop = ForceLoop(params, ForceLoopConfig(enabled=True), limits)
     n = np.asarray(solution.kernel_direction)
-    loop.step(DT, solution, _measurement(np.asarray(solution.leg_forces) - 10.0 * n), solution.pose, limits, False, True)
+    loop.step(DT, solution, _measurement(np.asarray(solution.leg_forces) - 10.0 * n), solution.pose, limits,
+              False, True)
     assert loop.correction != 0.0
     loop.set_config(ForceLoopConfig(enabled=False))
     assert loop.correction == 0.0

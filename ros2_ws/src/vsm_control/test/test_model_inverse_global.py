@@ -23,7 +23,8 @@ def _value(res, objective):
         return res.spring_energy
     w = res.targets["weights"]
     k = res.stiffness_matrix
-    return w[0] * (k[0, 0] - res.targets["pitch_stiffness"]) ** 2 + w[1] * (k[1, 1] - res.targets["roll_stiffness"]) ** 2
+    return (w[0] * (k[0, 0] - res.targets["pitch_stiffness"]) ** 2
+            + w[1] * (k[1, 1] - res.targets["roll_stiffness"]) ** 2)
 
 
 def _brute_force(p, pose, f, objective, res, lim, n=501, argmin=False):
@@ -67,7 +68,8 @@ def test_global_optimum_cold_and_warm_from_the_other_branch(objective):
     seed = 20260611 if objective == "weighted_fit" else 20260612
     print("seed", seed)
     checked = multi = 0
-    worst_dv, worst_ds, worst_warm = -np.inf, 0.0, 0.0  # objective above the brute-force minimum; preload distance in grid steps
+    # objective above the brute-force minimum; preload distance in grid steps
+    worst_dv, worst_ds, worst_warm = -np.inf, 0.0, 0.0
     for p, pose, f, lim, targets in _random_problems(seed, 30):
         kw = targets if objective == "weighted_fit" else {}
         cold = Q.solve_inverse(p, pose, f, objective, limits=lim, **kw)

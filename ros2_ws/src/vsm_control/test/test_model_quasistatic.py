@@ -34,7 +34,8 @@ def _check_solution(p, res, pose, f):
     assert np.all(np.abs(res.leg_forces) <= lim.max_leg_force * (1 + 1e-9))
     assert np.all(res.chamber_pressures <= lim.max_chamber_pressure * (1 + 1e-9))
     assert np.all(np.abs(res.spring_deflections) <= lim.max_spring_stroke * (1 + 1e-9))
-    assert np.all((res.actuator_lengths >= lim.actuator_min - 1e-12) & (res.actuator_lengths <= lim.actuator_max + 1e-12))
+    assert np.all((res.actuator_lengths >= lim.actuator_min - 1e-12)
+                  & (res.actuator_lengths <= lim.actuator_max + 1e-12))
     assert np.all(res.stiffness_eigenvalues > 0)
     assert res.spring_energy == pytest.approx(float(np.sum(S.spring_energy(p.spring, res.spring_deflections))),
                                               rel=1e-9, abs=1e-12)

@@ -84,7 +84,8 @@ def test_thesis_expression_has_the_opposite_sign():
 def test_pure_pitch_has_zero_cross_stiffness():
     p = rig()
     for beta in (-0.4, -0.1, 0.0, 0.25, 0.5):
-        for obj, kw in (("min_energy", {}), ("preload", {"preload": 200.0}), ("pitch_stiffness", {"pitch_stiffness": 400.0})):
+        for obj, kw in (("min_energy", {}), ("preload", {"preload": 200.0}),
+                        ("pitch_stiffness", {"pitch_stiffness": 400.0})):
             res = Q.solve_inverse(p, (beta, 0.0), (10.0, 0.0), obj, **kw)
             assert res.success, res.reason
             k = res.stiffness_matrix

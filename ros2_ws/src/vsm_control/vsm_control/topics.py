@@ -30,10 +30,12 @@ STIFFNESS_ESTIMATE = "vsm/stiffness_estimate"  # vsm_interfaces/StiffnessEstimat
 # ---- services --------------------------------------------------------------------------------------
 RECOVER = "vsm/recover"                        # std_srvs/Trigger                 driver
 HOME = "vsm/home"                              # std_srvs/Trigger                 driver: home the incremental drives
-TARE = "vsm/tare"                              # vsm_interfaces/Tare              driver: sensor offsets in the tare state
+TARE = "vsm/tare"                              # vsm_interfaces/Tare              driver: sensor offsets in the
+                                               #                                  tare state
 TARE_STATE = "vsm/tare_state"                  # std_srvs/SetBool                 driver: enter (true) / leave tare
 SOLVE_INVERSE = "vsm/solve_inverse"            # vsm_interfaces/SolveInverse      controller
-COMMAND_AUTHORITY = "vsm/command_authority"    # vsm_interfaces/CommandAuthority  driver: claim / release the actuators, load unit
+COMMAND_AUTHORITY = "vsm/command_authority"    # vsm_interfaces/CommandAuthority  driver: claim / release the
+                                               #                                  actuators, load unit
 
 # ---- node names ------------------------------------------------------------------------------------
 DRIVER_NODE = "vsm_driver"

@@ -77,7 +77,8 @@ def test_stuck_and_noisy_sensor(bench):
     bench.drain()
     for _ in range(300):
         bench.sync()
-        t2_values.append(struct.unpack("<3h", bytes(bench.expect(lambda m: m.arbitration_id == 0x28A, "TPDO2").data))[2])
+        frame = bench.expect(lambda m: m.arbitration_id == 0x28A, "TPDO2")
+        t2_values.append(struct.unpack("<3h", bytes(frame.data))[2])
     forces = [struct.unpack("<4h", d)[0] for d in t1]
     assert len(set(forces)) == 1 and forces[0] == 0             # stuck at the value before the move
     assert abs(bench.model.leg_forces[0]) > 30.0

@@ -58,7 +58,8 @@ def test_loop_reaches_the_solution_on_the_dynamic_truth_rig_with_20N_seal_fricti
     s_true = float(kinematics.kernel_direction(truth.params, rig.pose) @ rig.leg_forces)
     errors = np.array(errors)
     print(f"preload target {result.solution.preload:.2f} N, realised {s_true:.2f} N, correction "
-          f"{state.preload_correction:.1f} N; error at 2/4/8/14 s {[round(float(errors[int(t / DT) - 1]), 2) for t in (2, 4, 8, 14)]} N; "
+          f"{state.preload_correction:.1f} N; error at 2/4/8/14 s "
+          f"{[round(float(errors[int(t / DT) - 1]), 2) for t in (2, 4, 8, 14)]} N; "
           f"pose {rig.pose}, max |tau| {max_force:.1f} N")
     assert abs(s_true - result.solution.preload) < 1.0
     assert np.all(np.abs(rig.pose - setpoint.pose) < 1e-4)

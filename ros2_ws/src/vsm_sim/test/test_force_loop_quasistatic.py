@@ -122,7 +122,8 @@ def test_loop_brings_the_realised_preload_and_pose_to_the_solution(model, truth,
     state = loop.ctrl.force_loop.state
     print(f"{case}: preload target {s_target:.2f} N, realised {s_true:.2f} N, correction "
           f"{state.preload_correction:.2f} N, pose error {pose_error * 1e3} mrad, "
-          f"K true {loop.true_stiffness().ravel().round(1)} vs solution {result.solution.stiffness_matrix.ravel().round(1)}")
+          f"K true {loop.true_stiffness().ravel().round(1)} "
+          f"vs solution {result.solution.stiffness_matrix.ravel().round(1)}")
     # the measured preload (model n) within 0.5 N; the true one (the truth's own n) within 3 N: the
     # 1 mm attachment errors tilt n by ~0.5 %
     assert abs(state.preload_target - state.preload_measured) < 0.5

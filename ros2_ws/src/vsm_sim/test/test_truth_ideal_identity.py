@@ -10,7 +10,8 @@ simulator computes itself. The quasi-static rig's states come from the model's f
 springs): those agree within QUASISTATIC_TOL, far below any physical resolution. Re-record (only for an
 intended change of the ideal rig's arithmetic, and say so in the commit):
 
-    python ros2_ws/src/vsm_sim/test/test_truth_ideal_identity.py --write ros2_ws/src/vsm_sim/test/data/ideal_rig_golden.npz
+    python ros2_ws/src/vsm_sim/test/test_truth_ideal_identity.py \\
+        --write ros2_ws/src/vsm_sim/test/data/ideal_rig_golden.npz
 """
 from __future__ import annotations
 

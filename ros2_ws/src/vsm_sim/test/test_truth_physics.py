@@ -175,9 +175,10 @@ def _loop_width(rig, samples, speed: float):
 def test_seal_friction_shows_a_force_hysteresis_of_width_2F():
     """F = 10 N, 20 mm/s triangle of +-4 mm: where the piston moves at its full speed, the leg force
     with the piston extending (dq_f/dt > 0, friction pulls) is below the force with it compressing by
-    2F tanh(v/v_eps) at the same deflection. So |width - 2F| <= 2F (1 - tanh(v_min/v_eps)) + the interpolation error of the spring
-    part, v_min the slowest piston speed in the window. Without friction the loop closes to within
-    the interpolation error (the same test fails on a frictionless rig)."""
+    2F tanh(v/v_eps) at the same deflection. So |width - 2F| <= 2F (1 - tanh(v_min/v_eps)) + the
+    interpolation error of the spring part, v_min the slowest piston speed in the window. Without
+    friction the loop closes to within the interpolation error (the same test fails on a
+    frictionless rig)."""
     friction, speed, amplitude = 10.0, 0.02, 0.004
     rig, samples = _triangle_run(friction, speed, amplitude)
     width, v_min, interp = _loop_width(rig, samples, speed)

@@ -66,7 +66,8 @@ class DirectExecutor:
         self.speed = 0.0
         self.steps = 0
         self.last = None
-        self.max_mismatch = 0.0      # [N] largest |measured - nominal model| leg force of the samples (cross-check's margin)
+        # [N] largest |measured - nominal model| leg force of the samples (cross-check's margin)
+        self.max_mismatch = 0.0
         self.stuck = stuck_force_channel
 
     # ---- the driver's cycle ----------------------------------------------------------------------

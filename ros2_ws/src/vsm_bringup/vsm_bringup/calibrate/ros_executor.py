@@ -58,7 +58,8 @@ SERVICE_TIMEOUT = 30.0     # [s] homing and tare calls
 FIXTURE_SETTLE = 0.5       # [s] after a fixture change (springs vent or refill, the pin engages)
 SET_FIXTURE = "vsm_sim/set_fixture"
 # who offers each service (for the MissingService message)
-PROVIDERS = {topics.HOME: "the driver (homing, commissioning work)", topics.TARE: "the driver (tare, commissioning work)",
+PROVIDERS = {topics.HOME: "the driver (homing, commissioning work)",
+             topics.TARE: "the driver (tare, commissioning work)",
              topics.TARE_STATE: "the driver (tare state, commissioning work)",
              SET_FIXTURE: "the simulated rig `vsm_sim rig --ros` (fixtures, commissioning work)"}
 

@@ -63,11 +63,14 @@ def parse_args(argv):
     ap.add_argument("--nominal", type=Path, default=None,
                     help="the uncalibrated rig file the experiment is planned with and the fit starts from "
                          "(default: config/rig.yaml)")
-    ap.add_argument("--settings", type=Path, default=None, help="calibration settings (default: config/calibration.yaml)")
+    ap.add_argument("--settings", type=Path, default=None,
+                    help="calibration settings (default: config/calibration.yaml)")
     ap.add_argument("--report", type=Path, default=None, help="report directory (default: out/calibrate)")
     ap.add_argument("--samples", type=Path, default=None,
-                    help="fit these recordings (a samples.npz with its summary.json's tare) instead of running the experiment")
-    ap.add_argument("--sensor-seed", type=int, default=None, help="direct executor: sensor noise seed (default sim.yaml's)")
+                    help="fit these recordings (a samples.npz with its summary.json's tare) "
+                         "instead of running the experiment")
+    ap.add_argument("--sensor-seed", type=int, default=None,
+                    help="direct executor: sensor noise seed (default sim.yaml's)")
     ap.add_argument("--startup-timeout", type=float, default=40.0, help="ros executor: process start-up [s]")
     return ap.parse_args(argv)
 
@@ -101,7 +104,8 @@ def run(args) -> int:
     nominal = load_params(args.nominal)
     if not nominal.calibration.is_ideal:
         raise ConfigError(f"{nominal.source}: the nominal rig file already carries a calibration section; identify "
-                          "from the uncalibrated file (--nominal config/rig.yaml), so that the driver reports raw readings")
+                          "from the uncalibrated file (--nominal config/rig.yaml), so that the driver reports raw "
+                          "readings")
     design = design_experiment(nominal, settings.experiment)
     t0 = time.monotonic()
     if args.samples is not None:

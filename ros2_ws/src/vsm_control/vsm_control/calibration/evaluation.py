@@ -81,7 +81,8 @@ class Comparison:
                 "force_error_max_N": float(np.max(np.abs(self.force_error))),
                 "force_error_rms_N": float(np.sqrt(np.mean(self.force_error ** 2))),
                 "force_excess_max": self.force_excess,
-                "k_relative_error_max": float(np.max(rel_k)), "k_relative_error_rms": float(np.sqrt(np.mean(rel_k ** 2)))}
+                "k_relative_error_max": float(np.max(rel_k)),
+                "k_relative_error_rms": float(np.sqrt(np.mean(rel_k ** 2)))}
 
 
 def model_pose(pose, model_angle_offset, reference_angle_offset) -> np.ndarray:

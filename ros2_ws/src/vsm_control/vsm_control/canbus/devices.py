@@ -334,7 +334,8 @@ class RemoteDrive(RemoteDevice):
         if latest is None:
             return None
         values, stamp = latest
-        force = None if self._torque_at is None or self.force_scale is None else values[self._torque_at] * self.force_scale
+        force = (None if self._torque_at is None or self.force_scale is None
+                 else values[self._torque_at] * self.force_scale)
         return values[self._sw_at], values[self._pos_at] * self.position_scale, force, stamp
 
     @property

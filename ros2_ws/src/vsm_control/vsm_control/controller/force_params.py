@@ -28,7 +28,8 @@ LOOP_PARAMETERS = {
 ESTIMATOR_PARAMETERS = {
     "stiffness_estimate_forgetting": ("forgetting", "RLS forgetting factor per RigState sample [-]", 0.9, 1.0),
     "stiffness_estimate_actuator_tolerance": ("actuator_tolerance", "actuator lengths count as fixed within "
-                                                                    "this; beyond it a new estimate starts [m]", 1e-7, 0.01),
+                                                                    "this; beyond it a new estimate starts [m]",
+                                              1e-7, 0.01),
     "stiffness_estimate_min_excitation": ("min_excitation", "rms pose excursion for a valid estimate [rad]", 1e-6, 0.1),
 }
 

@@ -119,7 +119,8 @@ class StiffnessController:
         if config.objective not in CONFIG_OBJECTIVES:
             raise ValueError(f"objective: must be one of {CONFIG_OBJECTIVES}, got {config.objective!r}")
         if config.no_target_objective not in ("min_energy", "min_force"):
-            raise ValueError(f"no_target_objective: must be min_energy or min_force, got {config.no_target_objective!r}")
+            raise ValueError("no_target_objective: must be min_energy or min_force, "
+                             f"got {config.no_target_objective!r}")
         if not 0.0 < config.limit_margin <= 1.0:
             raise ValueError(f"limit_margin: must be in (0, 1], got {config.limit_margin!r}")
         self.params = params

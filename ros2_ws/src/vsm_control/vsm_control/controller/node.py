@@ -79,11 +79,13 @@ class ControllerNode(Node):
         self.declare_parameter("command_rate", 100.0, _float_param("control step rate [Hz]", 1.0, 500.0, True))
         self.declare_parameter("max_pose_rate", 0.5, _float_param("setpoint ramp [rad/s]", 0.001, 10.0))
         self.declare_parameter("max_actuator_speed", 0.02, _float_param("command ramp per leg [m/s]", 1e-4, 0.5))
-        self.declare_parameter("rig_state_timeout", 0.5, _float_param("RigState older than this is stale [s]", 0.01, 10.0))
+        self.declare_parameter("rig_state_timeout", 0.5,
+                               _float_param("RigState older than this is stale [s]", 0.01, 10.0))
         self.declare_parameter("limit_margin", 0.9, _float_param(
             "plan within this fraction of the 500 N / 10 bar limits (the driver enforces the full ones) [-]",
             0.1, 1.0, True))
-        self.declare_parameter("load_filter_gain", 0.2, _float_param("hold-pose load estimate filter per step [-]", 0.001, 1.0))
+        self.declare_parameter("load_filter_gain", 0.2,
+                               _float_param("hold-pose load estimate filter per step [-]", 0.001, 1.0))
         self.declare_parameter("stiffness_weights", [0.0, 0.0], ParameterDescriptor(
             description="weighted_fit weights [w_pitch, w_roll] [(rad/Nm)^2]; [0, 0]: 1/target^2 (relative errors)",
             read_only=True))
@@ -235,7 +237,8 @@ class ControllerNode(Node):
         t0 = time.perf_counter()
         status, reason, solution = self.logic.validate(sp)
         response.success = status == STATUS_OK
-        response.solution = self._state_message(status, reason if status == STATUS_OK else _rejection_text(status, reason),
+        response.solution = self._state_message(status,
+                                                reason if status == STATUS_OK else _rejection_text(status, reason),
                                                 sp, solution,
                                                 np.asarray(sp.feedforward_torque), time.perf_counter() - t0)
         return response
@@ -291,7 +294,8 @@ class ControllerNode(Node):
             msg.setpoint.pitch_stiffness = msg.setpoint.roll_stiffness = math.nan
         else:
             msg.setpoint.pitch, msg.setpoint.roll = float(sp.pitch), float(sp.roll)
-            msg.setpoint.pitch_stiffness, msg.setpoint.roll_stiffness = float(sp.pitch_stiffness), float(sp.roll_stiffness)
+            msg.setpoint.pitch_stiffness = float(sp.pitch_stiffness)
+            msg.setpoint.roll_stiffness = float(sp.roll_stiffness)
             msg.setpoint.feedforward_torque = [float(v) for v in sp.feedforward_torque]
             msg.setpoint.mode = int(sp.mode)
             msg.setpoint.objective = OBJECTIVE_CODES.get(sp.objective, 0)

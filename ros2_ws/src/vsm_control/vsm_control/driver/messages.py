@@ -21,10 +21,10 @@ from .states import DriverState
 JOINT_NAMES = ["ankle_pitch", "ankle_roll", "leg_1", "leg_2", "leg_3"]     # urdf/vsm_rig.urdf
 NAN3 = [math.nan] * 3
 NAN2 = [math.nan] * 2
-WARN_COMPLETE_FRACTION = 0.99
+WARN_COMPLETE_FRACTION = 0.99      # below this share of complete cycles the bus state is WARNING
 #: LoadTarget.mode -> RigState.load_unit_mode (a torque command becomes leg forces: LEG_FORCE)
 LOAD_UNIT_MODES = {"hold": RigState.LOAD_UNIT_HOLD, "position": RigState.LOAD_UNIT_LEG_POSITION,
-                   "force": RigState.LOAD_UNIT_LEG_FORCE}      # below this share of complete cycles the bus state is WARNING
+                   "force": RigState.LOAD_UNIT_LEG_FORCE}
 
 
 def bus_warnings(snap: CycleSnapshot) -> list[str]:

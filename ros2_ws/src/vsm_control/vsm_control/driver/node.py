@@ -305,7 +305,8 @@ class DriverNode(LifecycleNode):
         if self.cycle is None:
             return
         try:
-            self.cycle.command_actuators(list(msg.actuator_lengths), msg.velocity_limit, self._age(msg.header, ACTUATORS))
+            self.cycle.command_actuators(list(msg.actuator_lengths), msg.velocity_limit,
+                                         self._age(msg.header, ACTUATORS))
         except CommandRejected as exc:
             self._reject("ActuatorCommand", exc)
 

@@ -92,7 +92,8 @@ class SafetyLimits:
     tare_max_samples: int = 20000       # largest Tare request
     tare_max_force_std: float = 5.0     # [N] a noisier force channel: the rig is not at rest, tare refused
     tare_max_angle_std: float = 0.002   # [rad]
-    claim_grace: float = 10.0           # [s] a fresh command-authority claim's time to its first command (driver.authority)
+    # [s] a fresh command-authority claim's time to its first command (driver.authority)
+    claim_grace: float = 10.0
     #: soft limits (driver.soft_limits: config/driver.yaml soft_limits); None: only the hard faults
     soft: SoftLimitConfig | None = None
 

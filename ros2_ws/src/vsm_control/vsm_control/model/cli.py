@@ -243,7 +243,8 @@ def _cmd_analysis(args, params) -> int:
         for name, t in summary["table4"].items():
             sys.stdout.write(f"  Table 4 {name:5s}: force {t['max_force_N']:.4g} N, velocity "
                              f"{t['max_velocity_m_s']:.3g} m/s, power {t['max_power_W']:.4g} W\n")
-        sys.stdout.write(f"  non-redundant singular poses in work range: {summary['non_redundant_singular_in_work_range']}, "
+        sys.stdout.write("  non-redundant singular poses in work range: "
+                         f"{summary['non_redundant_singular_in_work_range']}, "
                          f"in design range: {summary['non_redundant_singular_in_design_range']}\n")
     return 0
 

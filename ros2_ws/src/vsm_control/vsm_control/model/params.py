@@ -499,7 +499,8 @@ def params_to_dict(params: VSMParams) -> dict:
         "limits": {"actuator_min": floats(lim.actuator_min), "actuator_max": floats(lim.actuator_max),
                    "max_leg_force": float(lim.max_leg_force), "max_chamber_pressure": float(lim.max_chamber_pressure),
                    "spring_strokes": [float(v) for v in lim.spring_strokes],
-                   "pitch_range": [float(v) for v in lim.pitch_range], "roll_range": [float(v) for v in lim.roll_range]},
+                   "pitch_range": [float(v) for v in lim.pitch_range],
+                   "roll_range": [float(v) for v in lim.roll_range]},
     }
     lu = params.load_unit
     if lu is not None:

@@ -139,12 +139,14 @@ class SpringLaw:
     Constants: kappa, area, c_a, c_b, d_a, d_b, p0_a, p0_b [SI]; q_inflection (F convex below,
     concave above) and f_inflection = F(q_inflection); e_a0, e_b0 = d_a^(1-kappa), d_b^(1-kappa);
     q_zero_force: the deflection with F = 0 [m] and energy_min = e(q_zero_force) <= 0 [J] (the
-    minimum of the energy, convex in q); energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as a function of the force, e(F⁻¹(τ)),
-    is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³; it turns concave beyond);
+    minimum of the energy, convex in q); energy_convex_forces (τ_lo, τ_hi) [N]: the stored energy as
+    a function of the force, e(F⁻¹(τ)), is convex for τ_lo <= τ <= τ_hi (d²e/dτ² = (k² - τ F'') / k³;
+    it turns concave beyond);
     energy_curvature_floor(τ1, τ2): a lower bound of that curvature over a force interval."""
 
     __slots__ = ("kappa", "area", "c_a", "c_b", "d_a", "d_b", "p0_a", "p0_b", "q_inflection", "f_inflection",
-                 "e_a0", "e_b0", "q_zero_force", "energy_min", "energy_convex_forces", "_c2", "_c3", "_tab_poly", "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last",
+                 "e_a0", "e_b0", "q_zero_force", "energy_min", "energy_convex_forces", "_c2", "_c3", "_tab_poly",
+                 "_tab_inv_scale", "_tab_u0", "_tab_inv_du", "_tab_last",
                  "_curv_cells", "_curv_minima", "_curv_floor")
 
     def __init__(self, spring: SpringParams):

@@ -26,7 +26,8 @@ from .params import VSMParams
 from .spring import leg_deflections
 
 
-def eig_sym2(k11: float, k12: float, k22: float) -> tuple[tuple[float, float], tuple[tuple[float, float], tuple[float, float]]]:
+def eig_sym2(k11: float, k12: float,
+             k22: float) -> tuple[tuple[float, float], tuple[tuple[float, float], tuple[float, float]]]:
     """Closed-form eigen decomposition of a symmetric 2x2 matrix: ((lam_min, lam_max), (v_min, v_max))."""
     mean = 0.5 * (k11 + k22)
     half = 0.5 * (k11 - k22)

@@ -192,7 +192,8 @@ def solve_inverse(params: VSMParams, pose, external_torque=(0.0, 0.0), objective
     elif objective == "weighted_fit":
         s, minima, fit_unreachable = _weighted_fit(prob, targets, s_lo, s_hi, seeds, reachable)
     elif objective == "min_energy":
-        minima = tuple(global_minimize(prob.energy, s_lo, s_hi, (min(max(0.0, s_lo), s_hi), *seeds), scale=_preload_scale(laws, n),
+        minima = tuple(global_minimize(prob.energy, s_lo, s_hi, (min(max(0.0, s_lo), s_hi), *seeds),
+                                       scale=_preload_scale(laws, n),
                                        bound=partial(_energy_bound, table, n, tp),
                                        convex_on=partial(_energy_convex_on, laws, n, tp), descend=True)[0])
         s = _global_choice(minima)
@@ -468,7 +469,8 @@ def finish_inverse(table, objective, beta, gamma, f, prob: PreloadFamily, s, s_r
         if violations:
             status, reason = "infeasible_limits", "; ".join(violations)
         elif not (res_eq < EQUILIBRIUM_TOL and res_spring < SPRING_TOL):
-            status, reason = "no_convergence", f"equilibrium residual {res_eq:.3g} Nm, spring residual {res_spring:.3g} N"
+            status, reason = "no_convergence", (
+                f"equilibrium residual {res_eq:.3g} Nm, spring residual {res_spring:.3g} N")
         elif not e_lo > 0.0:
             status, reason = "unstable_equilibrium", (
                 f"stiffness eigenvalues ({e_lo:.6g}, {e_hi:.6g}) Nm/rad: the configuration is not stable")

@@ -425,9 +425,11 @@ def global_minimize(fun, a: float, b: float, seeds=(), *, center: float = 0.0, s
         # quick exclusion: the Hermite basis bounds the slope model by the end values
         # -+ (4/27) h |fun''| terms; a model that cannot change sign needs no closer look
         if g0 > 0.0 and g1 > 0.0:
-            quiet = (g0 if g0 < g1 else g1) > 0.1481481481481482 * h * ((-c0 if c0 < 0.0 else 0.0) + (c1 if c1 > 0.0 else 0.0))
+            quiet = (g0 if g0 < g1 else g1) > 0.1481481481481482 * h * ((-c0 if c0 < 0.0 else 0.0)
+                                                                        + (c1 if c1 > 0.0 else 0.0))
         elif g0 < 0.0 and g1 < 0.0:
-            quiet = (g0 if g0 > g1 else g1) < -0.1481481481481482 * h * ((c0 if c0 > 0.0 else 0.0) + (-c1 if c1 < 0.0 else 0.0))
+            quiet = (g0 if g0 > g1 else g1) < -0.1481481481481482 * h * ((c0 if c0 > 0.0 else 0.0)
+                                                                         + (-c1 if c1 < 0.0 else 0.0))
         else:
             quiet = False
         if not quiet and h > min_width:
