@@ -43,7 +43,7 @@ def test_corrected_command_realises_the_preload_shift_and_no_torque(params, limi
     loop = ForceLoop(params, ForceLoopConfig(enabled=True), limits)
     c = 40.0
     q_a = loop.corrected_lengths(solution, c)
-    tau = np.array([law.force(l - q) for law, l, q in zip(params.laws, solution.leg_lengths, q_a)])
+    tau = np.array([law.force(length - q) for law, length, q in zip(params.laws, solution.leg_lengths, q_a)])
     n = np.asarray(solution.kernel_direction)
     assert np.allclose(tau, np.asarray(solution.leg_forces) + c * n, atol=1e-6)        # [N]
     torque = kinematics.torque_from_leg_forces(params, solution.pose, tau)
@@ -122,7 +122,8 @@ def test_pose_offset_integrates_is_bounded_and_stays_in_the_work_range(params, l
 def test_off_means_the_feed_forward_solution_and_switching_resets(params, limits, solution):
     loop = ForceLoop(params, ForceLoopConfig(enabled=True), limits)
     n = np.asarray(solution.kernel_direction)
-    loop.step(DT, solution, _measurement(np.asarray(solution.leg_forces) - 10.0 * n), solution.pose, limits, False, True)
+    loop.step(DT, solution, _measurement(np.asarray(solution.leg_forces) - 10.0 * n), solution.pose, limits,
+              False, True)
     assert loop.correction != 0.0
     loop.set_config(ForceLoopConfig(enabled=False))
     assert loop.correction == 0.0
