@@ -81,7 +81,10 @@ def test_identifiability_finds_the_physics_degeneracies(solved):
 
 def test_levenberg_marquardt_agrees_with_scipy():
     """The optimiser of fit() and scipy's trust-region reflective least_squares reach the same
-    minimum of the same problem (prior rows included) within 1e-5 prior std."""
+    minimum of the same problem (prior rows included): fit()'s cost is not above scipy's by more
+    than 1e-9 of it, and the two minimisers agree within 1e-3 of each parameter's posterior std
+    (along the weakly determined directions the cost is flat: the posterior std there is ~0.6 prior
+    std, and where scipy stops on xtol the two differ by ~1e-5 prior std at the same cost)."""
     nom, _, samples, tare = _problem(303)
     prior = make_prior(nom, SETTINGS.tolerances, tare)
     model = MeasurementModel(samples, nom, tare, SETTINGS.experiment.min_piston_speed)
@@ -99,7 +102,13 @@ def test_levenberg_marquardt_agrees_with_scipy():
     ref = least_squares(lambda z: np.concatenate([fun(z), z]), np.zeros(prior.mean.size),
                         jac=lambda z: np.vstack([jac(z), np.eye(z.size)]), bounds=(lo, hi), method="trf",
                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    np.testing.assert_allclose(z_lm, ref.x, atol=1e-5)
+    def cost(z):
+        return 0.5 * float(np.sum(np.concatenate([fun(z), z]) ** 2))
+
+    assert cost(z_lm) <= cost(ref.x) * (1.0 + 1e-9)
+    jac_full = np.vstack([jac(ref.x), np.eye(ref.x.size)])
+    posterior_std = np.sqrt(np.diag(np.linalg.inv(jac_full.T @ jac_full)))
+    assert np.max(np.abs(z_lm - ref.x) / posterior_std) < 1e-3
 
 
 def test_written_file_loads_and_round_trips(solved, tmp_path):
