@@ -1,16 +1,16 @@
 """The main job: the gait stance phase on the simulated rig, end to end (README command 1).
 
 Starts the simulated rig, the driver and the controller as separate processes (the rig behind a
-python-can-remote bridge on loopback, as in the integration tests), configures and activates the driver through its lifecycle, then replays the
-stance phase of config/gait_stance.yaml once per phase (predefined stiffness, then energy-optimal):
-the control unit applies the gait torque profile, scaled to what the rig's limits admit
-(vsm_control.model.gait.rig_torque_scale, with margin; the driver's limits stay as configured), and
-the controller tracks the ankle angle, the setpoint carrying the same torque as feed-forward.
-Stiffness targets the rig file's springs cannot reach at every stance pose (a calibrated rig with
-dead volume is softer than the thesis's) are lowered into reach first, and said so
-(vsm_control.calibration.evaluation.gait_plan). With --truth each sample also carries the truth's
-stiffness at the measured configuration (demo.truth_eval), and the summary its error against the
-controller's commanded K.
+python-can-remote bridge on loopback, as in the integration tests), configures and activates the
+driver through its lifecycle, then replays the stance phase of config/gait_stance.yaml once per
+phase (predefined stiffness, then energy-optimal): the control unit applies the gait torque profile,
+scaled to what the rig's limits admit (vsm_control.model.gait.rig_torque_scale, with margin; the
+driver's limits stay as configured), and the controller tracks the ankle angle, the setpoint
+carrying the same torque as feed-forward. Stiffness targets the rig file's springs cannot reach at
+every stance pose (a calibrated rig with dead volume is softer than the thesis's) are lowered into
+reach first, and said so (vsm_control.calibration.evaluation.gait_plan). With --truth each sample
+also carries the truth's stiffness at the measured configuration (demo.truth_eval), and the summary
+its error against the controller's commanded K.
 Telemetry goes to an MCAP bag and a CSV; the report has PNG plots and a printed summary table.
 
 Why the rig is its own process by default: there the dynamic rig model has an interpreter (and a
@@ -90,10 +90,12 @@ class DemoNode(Node):
         self.controller_state: ControllerState | None = None
         self.command: ActuatorCommand | None = None
         self._spinner = NodeSpinner(self)
-        self.create_subscription(RigState, topics.RIG_STATE, lambda m: setattr(self, "rig_state", m), topics.MONITOR_QOS)
+        self.create_subscription(RigState, topics.RIG_STATE,
+                                 lambda m: setattr(self, "rig_state", m), topics.MONITOR_QOS)
         self.create_subscription(ControllerState, topics.CONTROLLER_STATE,
                                  lambda m: setattr(self, "controller_state", m), topics.MONITOR_QOS)
-        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, lambda m: setattr(self, "command", m), topics.MONITOR_QOS)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND,
+                                 lambda m: setattr(self, "command", m), topics.MONITOR_QOS)
 
     def spin(self, timeout: float = 0.005) -> None:
         self._spinner(timeout)
@@ -318,10 +320,12 @@ def main(argv=None) -> int:
                         choices=sorted(PHASE_OBJECTIVES))
     parser.add_argument("--startup-timeout", type=float, default=30.0, help="[s]")
     parser.add_argument("--truth", default=None, metavar="PATH",
-                        help="the simulated rig's own true parameters and imperfections (a vsm_sim truth file, e.g. "
-                             "ros2_ws/src/vsm_sim/config/truth_moderate.yaml); default: the ideal rig of config/rig.yaml")
+                        help="the simulated rig's own true parameters and imperfections (a vsm_sim truth file, "
+                             "e.g. ros2_ws/src/vsm_sim/config/truth_moderate.yaml); "
+                             "default: the ideal rig of config/rig.yaml")
     parser.add_argument("--force-loop", action=argparse.BooleanOptionalAction, default=False,
-                        help="the controller's force-based loop (parameter force_loop, thesis 5) on or off (default off)")
+                        help="the controller's force-based loop (parameter force_loop, thesis 5) "
+                             "on or off (default off)")
     parser.add_argument("--params", default=None, metavar="PATH",
                         help="rig parameters the driver, the controller and the demo use (config/rig.yaml format, "
                              "e.g. the output of ./vsm calibrate); default: config/rig.yaml")

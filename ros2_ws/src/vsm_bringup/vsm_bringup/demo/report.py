@@ -68,7 +68,8 @@ def phase_summary(rows: list[dict]) -> dict:
         "samples": len(rows),
         "pitch_rms_error_rad": _rms(err_pitch), "pitch_max_error_rad": _max_abs(err_pitch),
         "roll_rms_error_rad": _rms(err_roll), "roll_max_error_rad": _max_abs(err_roll),
-        "max_measured_leg_force_N": _max_abs(np.concatenate([_column(rows, f"measured_leg_force_{i}") for i in (1, 2, 3)])),
+        "max_measured_leg_force_N": _max_abs(np.concatenate([
+            _column(rows, f"measured_leg_force_{i}") for i in (1, 2, 3)])),
         "leg_force_rms_error_N": _rms(np.concatenate([
             _column(rows, f"measured_leg_force_{i}") - _column(rows, f"solution_leg_force_{i}") for i in (1, 2, 3)])),
     }
@@ -108,7 +109,8 @@ def add_energy_budgets(summaries: dict, rows_by_phase: dict, params) -> None:
         q_f = np.stack([_column(rows, f"measured_q_f_{i}") for i in (1, 2, 3)], axis=1)
         summaries[phase]["energy_budget"] = energy.energy_budget(
             _column(rows, "time"), np.stack([_column(rows, f"measured_leg_force_{i}") for i in (1, 2, 3)], axis=1),
-            np.stack([_column(rows, f"measured_v_a_{i}") for i in (1, 2, 3)], axis=1), energy.spring_energy(params, q_f),
+            np.stack([_column(rows, f"measured_v_a_{i}") for i in (1, 2, 3)], axis=1),
+            energy.spring_energy(params, q_f),
             load=np.stack([_column(rows, "load_torque_pitch"), _column(rows, "load_torque_roll")], axis=1),
             setpoint=np.stack([_column(rows, "setpoint_pitch"), _column(rows, "setpoint_roll")], axis=1),
             window=cfg["smoothing_window"])
@@ -138,7 +140,8 @@ def energy_lines(summaries: dict) -> list[str]:
                      f"{b.get('rigid_peak_power_W', math.nan):8.4f}")
     lines.append(f"peak P: the largest |tau_i v_a,i| of one actuator; rigid: f . dx/dt of the same stance with rigid "
                  f"legs. Thesis (Table 4, rigid actuators, {th['robot_mass']:.0f} kg robot at walking speed): "
-                 f"{th['pitch_power']:.0f} W peak for pitch ({th['pitch_force']:.0f} N at {th['pitch_velocity']:.3f} m/s), "
+                 f"{th['pitch_power']:.0f} W peak for pitch "
+                 f"({th['pitch_force']:.0f} N at {th['pitch_velocity']:.3f} m/s), "
                  f"{th['roll_power']:.2f} W for roll; the rig replays the stance scaled in load and slowed in time")
     return lines
 
@@ -146,10 +149,12 @@ def energy_lines(summaries: dict) -> list[str]:
 def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str:
     truth = any("k_pitch_true_vs_solution_rel_error_rms" in s for s in summaries.values())
     lines = [f"gait load scale: {torque_scale:.4f} of a {body_mass:.0f} kg robot's stance torque "
-             f"(peak {1.8 * body_mass * torque_scale:.2f} Nm of {1.8 * body_mass:.0f} Nm), from the rig's limits with margin",
+             f"(peak {1.8 * body_mass * torque_scale:.2f} Nm of {1.8 * body_mass:.0f} Nm), "
+             "from the rig's limits with margin",
              "",
              f"{'phase':24s} {'pitch rms':>10s} {'pitch max':>10s} {'roll rms':>10s} {'roll max':>10s} "
-             f"{'|tau| max':>10s} {'k_p err':>9s} {'k_r err':>9s}" + (f" {'true k_p':>9s} {'true k_r':>9s}" if truth else ""),
+             f"{'|tau| max':>10s} {'k_p err':>9s} {'k_r err':>9s}"
+             + (f" {'true k_p':>9s} {'true k_r':>9s}" if truth else ""),
              f"{'':24s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[mrad]':>10s} {'[N]':>10s} "
              f"{'[%]':>9s} {'[%]':>9s}" + (f" {'[%]':>9s} {'[%]':>9s}" if truth else "")]
     for phase, s in summaries.items():
@@ -171,7 +176,8 @@ def summary_table(summaries: dict, torque_scale: float, body_mass: float) -> str
         for phase, s in summaries.items():
             if "settled_fraction" in s:
                 lines.append(f"  {phase}: {100 * s['settled_fraction']:.0f} % of the samples settled (actuators at the "
-                             f"solution's lengths), there true k_p {100 * s['k_pitch_true_vs_solution_rel_error_rms_settled']:.2f} %, "
+                             f"solution's lengths), "
+                             f"there true k_p {100 * s['k_pitch_true_vs_solution_rel_error_rms_settled']:.2f} %, "
                              f"true k_r {100 * s['k_roll_true_vs_solution_rel_error_rms_settled']:.2f} %")
     lines += energy_lines(summaries)
     return "\n".join(lines)
@@ -200,13 +206,15 @@ def plot_report(out_dir: Path, rows_by_phase: dict, torque_scale: float) -> list
         ax = axes[1]
         for i in (1, 2, 3):
             line, = ax.plot(pct, _column(rows, f"measured_leg_force_{i}"), label=f"measured leg {i}")
-            ax.plot(pct, _column(rows, f"solution_leg_force_{i}"), "--", color=line.get_color(), label=f"solution leg {i}")
+            ax.plot(pct, _column(rows, f"solution_leg_force_{i}"), "--", color=line.get_color(),
+                    label=f"solution leg {i}")
         ax.set_ylabel("leg force [N]")
         ax.legend(fontsize=7, ncol=3)
         ax = axes[2]
         for i in (1, 2, 3):
             line, = ax.plot(pct, 1e3 * _column(rows, f"measured_q_f_{i}"), label=f"measured spring {i}")
-            ax.plot(pct, 1e3 * _column(rows, f"solution_q_f_{i}"), "--", color=line.get_color(), label=f"solution spring {i}")
+            ax.plot(pct, 1e3 * _column(rows, f"solution_q_f_{i}"), "--", color=line.get_color(),
+                    label=f"solution spring {i}")
         ax.set_ylabel("spring deflection q_f [mm]")
         ax.legend(fontsize=7, ncol=3)
         ax = axes[3]

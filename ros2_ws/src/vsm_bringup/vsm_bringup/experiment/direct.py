@@ -86,7 +86,8 @@ class DirectRunner:
             f = np.array([s[2] for s in samples])
             measured = np.array([load_unit_jacobian(self.params.load_unit, p).T @ fi[3:5] for p, fi in zip(pose, f)])
             n = len(samples)
-            holds.append(Hold(self.torque.copy(), pose.mean(axis=0), np.maximum(pose.std(axis=0, ddof=1) / math.sqrt(n), 1e-7),
+            holds.append(Hold(self.torque.copy(), pose.mean(axis=0),
+                              np.maximum(pose.std(axis=0, ddof=1) / math.sqrt(n), 1e-7),
                               qa.mean(axis=0), measured.mean(axis=0), f[:, :3].mean(axis=0), (True,) * 5, n))
         self.torque = np.zeros(2)
         return holds

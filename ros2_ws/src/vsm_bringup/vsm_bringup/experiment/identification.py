@@ -1,8 +1,9 @@
 """Stiffness identification from torque steps at fixed actuator lengths (issue #15, thesis 4.7).
 
 At fixed actuator lengths q_a the control unit applies torques t_j [Nm] ON the end-effector (frame
-{b}, LoadCommand.torque; measured by its load cells, t = J_lu^T F_lu); the VSM legs then carry f_j = -t_j (eq. 3.12), and with K = -df/dx the
-settled pose of hold j is, to first order about the unloaded pose x0,
+{b}, LoadCommand.torque; measured by its load cells, t = J_lu^T F_lu); the VSM legs then carry
+f_j = -t_j (eq. 3.12), and with K = -df/dx the settled pose of hold j is, to first order about the
+unloaded pose x0,
 
     x_j = x0 + C t_j,        C = K^-1 (compliance [rad/Nm], symmetric),
 

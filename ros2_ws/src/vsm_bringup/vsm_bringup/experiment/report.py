@@ -127,7 +127,8 @@ def summary_lines(summary: dict, tolerances: dict) -> list[str]:
         lines.append(f"{names.get(comparison, comparison):28s} {cells}")
     for name, tol in tolerances.items():
         if name in summary["checks"]:
-            lines.append(f"{names.get(name, name)} within {100 * tol:.0f} % at every grid point: {summary['checks'][name]}")
+            lines.append(f"{names.get(name, name)} within {100 * tol:.0f} % at every grid point: "
+                         f"{summary['checks'][name]}")
     lines.append(f"grid points: {summary['points']}, torque steps [Nm] pitch {summary['torque_steps']['pitch']}, "
                  f"roll {summary['torque_steps']['roll']}; median reduced chi2 {summary['median_reduced_chi2']:.2f}; "
                  f"{summary['duration_s']:.0f} s")

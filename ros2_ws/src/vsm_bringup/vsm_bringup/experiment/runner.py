@@ -93,7 +93,8 @@ class Runner:
         if self._rejected is None:
             self._rejected = msg.commands_rejected
         elif msg.commands_rejected > self._rejected:
-            raise ExperimentFailed(f"the driver rejected {msg.commands_rejected - self._rejected} command(s) (see its log)")
+            raise ExperimentFailed(f"the driver rejected {msg.commands_rejected - self._rejected} command(s) "
+                                   "(see its log)")
 
     def _states(self):
         self._send()
@@ -128,8 +129,10 @@ class Runner:
                 if np.max(np.abs(np.array(msg.actuator_positions) - self.goal)) < self.settings.arrival_tolerance:
                     return
         rs = self.node.rig_state
-        raise ExperimentFailed(f"actuators did not reach {self.goal.tolist()} m (at {[float(v) for v in rs.actuator_positions]} m; "
-                               f"holding {rs.holding}, authority {rs.command_authority!r}, rejected {rs.commands_rejected})")
+        raise ExperimentFailed(f"actuators did not reach {self.goal.tolist()} m "
+                               f"(at {[float(v) for v in rs.actuator_positions]} m; "
+                               f"holding {rs.holding}, authority {rs.command_authority!r}, "
+                               f"rejected {rs.commands_rejected})")
 
     def wait(self, duration: float, collect: list | None = None) -> None:
         deadline = time.monotonic() + duration
@@ -258,7 +261,8 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
                 raise ExperimentFailed(f"rig fault after activation: {rs.fault_reason}")
             return rs is not None and rs.enabled
         wait_until(enabled, args.startup_timeout, lambda: node.spin(0.02), "the rig enabled")
-        wait_until(lambda: node.load_pub.get_subscription_count() > 0 and node.actuator_pub.get_subscription_count() > 0,
+        wait_until(lambda: (node.load_pub.get_subscription_count() > 0
+                            and node.actuator_pub.get_subscription_count() > 0),
                    MATCH_TIMEOUT, lambda: node.spin(0.02), "the driver's command subscriptions")
         node.states.clear()
         yield runner
