@@ -1,5 +1,5 @@
 """Fuzz test of the whole rig: random and extreme values at every command topic and service while the
-simulated rig (its own process, dynamic model, sensor noise), the driver (remote bridge, 4 ms) and
+simulated rig (its own process, dynamic model, sensor noise), the driver (remote bridge, 5 ms) and
 the controller run, each a separate process over DDS. The invariants are checked against the rig's
 own truth (vsm_sim/true_state), not against what the driver measured:
 

@@ -1,5 +1,5 @@
 """Limits that are never crossed, checked against the simulated rig's own truth (vsm_sim/true_state):
-the `vsm_sim rig` process (dynamic model, sensor noise) and the driver on the remote bridge at 4 ms,
+the `vsm_sim rig` process (dynamic model, sensor noise) and the driver on the remote bridge at 5 ms,
 each its own process over DDS; this test node commands the driver directly (ActuatorCommand,
 LoadCommand), standing in for the controller, which is not started.
 

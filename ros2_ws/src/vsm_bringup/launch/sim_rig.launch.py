@@ -6,7 +6,7 @@
 
 Processes: `vsm_sim rig` (the dynamic rig model behind simulated CANopen devices, hosting a
 python-can-remote websocket bridge on 127.0.0.1:`port`, and its fault-injection service
-vsm_sim/inject_fault), the driver (vsm_control driver, interface remote on that bridge at a 4 ms
+vsm_sim/inject_fault), the driver (vsm_control driver, interface remote on that bridge at an 8 ms
 cycle: the bridge does not carry the 500 Hz cycle completely), the controller, and
 robot_state_publisher when installed. When any of them exits, the launch stops the others.
 

@@ -26,10 +26,10 @@ from vsm_control.topics import DRIVER_NODE
 
 
 # The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
-# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz. 200 Hz
-# because the simulated rig process (dynamic model, sensor noise, homing, its ROS node) used 80-90 % of
-# a core at 250 Hz and fell behind (SDO answers queued for seconds behind the cycle's frames); at
-# 200 Hz it keeps up with room, and RigState is every 2nd cycle (100 Hz).
+# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz. The
+# simulated rig process (dynamic model, sensor noise, homing, its ROS node with the true state) used
+# 80-93 % of a core at 250 Hz and fell behind: SDO answers queued for seconds behind the cycle's
+# frames and homing at activate timed out. 200 Hz leaves it room (RigState every 2nd cycle, 100 Hz).
 BRIDGE_CYCLE_PERIOD = 0.005  # [s]
 
 

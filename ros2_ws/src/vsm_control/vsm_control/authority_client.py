@@ -12,6 +12,7 @@ restart or a lapsed claim clears it: claim again before commanding).
 """
 from __future__ import annotations
 
+import math
 import time
 
 from vsm_control import topics
@@ -19,6 +20,7 @@ from vsm_interfaces.msg import RigState
 from vsm_interfaces.srv import CommandAuthority
 
 REQ = CommandAuthority.Request
+ANSWER_TIMEOUT = 2.0    # [s] a claim unanswered this long is abandoned and sent again
 
 
 class AuthorityClient:
@@ -26,17 +28,27 @@ class AuthorityClient:
         self.node, self.client_id, self.resources = node, client_id, int(resources)
         self.client = node.create_client(CommandAuthority, topics.COMMAND_AUTHORITY)
         self.pending = None              # the future of a claim in flight
+        self._sent_at = -math.inf        # [s] monotonic, when `pending` was sent
         self.last_answer: CommandAuthority.Response | None = None
 
     def _request(self, action: int) -> REQ:
         return REQ(client_id=self.client_id, action=action, resources=self.resources)
 
+    def in_flight(self) -> bool:
+        """A claim sent and not answered yet, for less than ANSWER_TIMEOUT (a request the service never
+        answered, e.g. sent while its discovery was incomplete, must not block every later claim)."""
+        return (self.pending is not None and not self.pending.done()
+                and time.monotonic() - self._sent_at < ANSWER_TIMEOUT)
+
     def claim_async(self):
         """Send a claim unless one is in flight or the service is not there; returns the future or None."""
-        if self.pending is not None and not self.pending.done():
+        if self.in_flight():
             return self.pending
+        if self.pending is not None and not self.pending.done():
+            self.client.remove_pending_request(self.pending)      # unanswered: abandoned, sent again
         if not self.client.service_is_ready():
             return None
+        self._sent_at = time.monotonic()
         self.pending = self.client.call_async(self._request(REQ.ACTION_CLAIM))
         self.pending.add_done_callback(self._answered)
         return self.pending

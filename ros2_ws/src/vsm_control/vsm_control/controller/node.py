@@ -249,7 +249,7 @@ class ControllerNode(Node):
         or a claim was granted after it; otherwise claim (again), at most every retry period."""
         if self.authority.holds(self._rig_msg) or self._granted:
             return True
-        in_flight = self.authority.pending is not None and not self.authority.pending.done()
+        in_flight = self.authority.in_flight()
         if not in_flight and now - self._claimed_at >= self.get_parameter("authority_retry_period").value:
             future = self.authority.claim_async()
             if future is not None:
