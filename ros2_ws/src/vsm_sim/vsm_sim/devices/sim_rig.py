@@ -65,7 +65,6 @@ class SimRig:
                  max_step: float | None = None, sensors=None, imperfections: Imperfections | None = None):
         self.cfg = cfg
         self.model = model
-        self._max_step = max_step            # None: 5 SYNC periods (sync_period)
         self.max_step = 5.0 * cfg.cycle_period if max_step is None else max_step
         self.sensors = sensors
         self.imperfections = Imperfections() if imperfections is None else imperfections
@@ -175,12 +174,9 @@ class SimRig:
             #    and catch up with one longer step (at most max_step) once the queue is drained.
             self._last_sync = now
             queued = time.time() - timestamp      # bus timestamps are epoch seconds (virtual, socketcan)
-            period = self.sync_period()
-            if self._max_step is None:
-                self.max_step = 5.0 * period
-            behind = period < queued < MAX_QUEUE_LAG
+            behind = self.cfg.cycle_period < queued < MAX_QUEUE_LAG
             if self._last_step is None:
-                self._last_step = now - period
+                self._last_step = now - self.cfg.cycle_period
             if behind and now - self._last_step < self.max_step:
                 self.model_steps_deferred += 1
                 return
@@ -195,13 +191,6 @@ class SimRig:
                 self.last_model_error = f"{type(exc).__name__}: {exc}"
                 logger.error("rig model: %s", self.last_model_error)
             self.model_step_s = time.perf_counter() - t0
-
-    def sync_period(self) -> float:
-        """The SYNC period the master runs [s]: the drives' communication cycle period 0x1006, which
-        the driver writes at configure (a bridge runs slower than the rig's own bus config); the bus
-        config's cycle_period until it is written."""
-        us = self.drives[0].od_raw(cia402.COMMUNICATION_CYCLE_PERIOD) if self.drives else 0
-        return us * 1e-6 if us > 0 else self.cfg.cycle_period
 
     def _sync_watchdog(self) -> None:
         """A drive with its power stage on (OPERATION ENABLED / QUICK STOP ACTIVE) faults when the
