@@ -26,10 +26,12 @@ import yaml
 from rclpy.node import Node
 
 from vsm_control import topics
+from vsm_control.authority_client import claim as claim_authority
 from vsm_control.config import config_path, load_yaml
 from vsm_control.model.kinematics import load_unit_jacobian
 from vsm_control.model.params import VSMParams
 from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
+from vsm_interfaces.srv import CommandAuthority
 
 from ..system import (LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process,
                       rig_with_driver_process, start_processes, wait_until)
@@ -37,6 +39,8 @@ from .holds import ExperimentFailed, Hold, StartupFailed
 from .plan import GridPoint
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
+RECLAIM_AFTER = 2 * COMMAND_PERIOD   # [s] silent this long: claim the command authority again before commanding
+CLAIM_TIMEOUT = 10.0       # [s] for the driver's answer to a command-authority claim
 MATCH_TIMEOUT = 10.0       # [s] for the driver's command subscriptions to match ours (a command published
                            # before DDS matched them is lost; RigState does not report the load unit's mode)
 ARRIVAL_READINGS = 10      # readings averaged to decide that the commanded torque has arrived
@@ -53,6 +57,7 @@ def _seconds(stamp) -> float:
 class ExperimentNode(Node):
     def __init__(self):
         super().__init__("vsm_stiffness_experiment")
+        self.client_id = self.get_fully_qualified_name()    # the frame_id of its commands (command authority)
         self.actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
         self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self.states: deque[RigState] = deque(maxlen=5000)
@@ -78,12 +83,25 @@ class Runner:
         now = time.monotonic()
         if self.goal is None or (not force and now - self._last < COMMAND_PERIOD):
             return
+        self._authority()
         msg = ActuatorCommand()
         msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = self.node.client_id
         msg.actuator_lengths = [float(v) for v in self.goal]
         msg.velocity_limit = float(self.settings.move_speed)
         self.node.actuator_pub.publish(msg)
         self._last = now
+
+    def _authority(self) -> None:
+        """Hold the command authority of the actuators and the load unit before commanding (as the
+        calibration's executor does): a claim lapses when its holder is silent for the driver's
+        watchdog, e.g. between grid points."""
+        if time.monotonic() - self._last > RECLAIM_AFTER:
+            try:
+                claim_authority(self.node, self.node.client_id, CommandAuthority.Request.RESOURCE_ALL,
+                                self.node.spin, CLAIM_TIMEOUT)
+            except (TimeoutError, RuntimeError) as exc:
+                raise ExperimentFailed(str(exc)) from None
 
     def _check(self, msg: RigState) -> None:
         if msg.bus_state == RigState.BUS_FAULT:
@@ -111,8 +129,10 @@ class Runner:
 
     def load(self, torque) -> None:
         self.torque = [float(v) for v in torque]
+        self._authority()
         msg = LoadCommand()
         msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = self.node.client_id
         msg.mode = LoadCommand.MODE_TORQUE
         msg.torque = self.torque
         self.node.load_pub.publish(msg)
