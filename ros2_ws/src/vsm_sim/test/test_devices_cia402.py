@@ -67,6 +67,13 @@ class Bench:
         while not self.frames.empty():
             self.frames.get_nowait()
 
+    def pending(self) -> list[can.Message]:
+        """The frames received and not yet taken (taken now)."""
+        frames = []
+        while not self.frames.empty():
+            frames.append(self.frames.get_nowait())
+        return frames
+
     def sync(self):
         self.master.send_message(self.cfg.sync_cob_id, b"")
 
@@ -253,33 +260,85 @@ def test_drive_with_power_on_faults_when_the_sync_stops(bench):
     assert bench.rig.drive("load_leg_1").state == cia402.SWITCH_ON_DISABLED
 
 
-def test_a_backlog_of_syncs_is_answered_first_and_the_model_catches_up_in_one_step(bench):
-    """A starved receive thread (the SimRig lock held here for 10 periods while 6 SYNCs queue up):
-    every queued SYNC still gets its TPDOs, the SYNCs that waited longer than a period skip the model
-    step, and the model then advances by at most max_step in one step."""
+def test_a_backlog_of_syncs_is_dropped_and_the_model_catches_up_without_losing_time(bench):
+    """The rig's clock is the SYNC: one period (0x1006) of model time per SYNC, however late the
+    host delivers it. A starved receive thread (the SimRig lock held here for 10 periods while 6
+    SYNCs queue up): the queued SYNCs waited more than STALE_SYNC_PERIODS, so they get no TPDOs (a
+    device answers at once or never) and the backlog is gone at once; the next SYNC is answered, and
+    the model advances over all 7 periods in one step (no simulated time lost)."""
     bench.start()
     bench.expect(lambda m: m.arbitration_id == 0x70A, "module heartbeat")
     bench.nmt(0x01)
     bench.expect(lambda m: m.arbitration_id == 0x70A and m.data[0] == 0x05, "operational")
-    period = bench.cfg.cycle_period
-    for _ in range(3):                   # normal SYNCs: one model step each
+    period = bench.rig.sync_period()
+    for _ in range(3):                   # SYNCs 3 periods apart: one period of model time each
+        time_before = bench.model.time
         bench.sync()
         time.sleep(3 * period)
-    steps_before, time_before = bench.rig.model_steps_deferred, bench.model.time
+        assert bench.model.time - time_before == pytest.approx(period, abs=1e-12)
+    dropped_before, count_before = bench.rig.syncs_dropped, bench.rig.sync_count
+    time.sleep(5 * period)
     bench.drain()
     with bench.rig._lock:
+        time_before = bench.model.time
         for _ in range(6):
             bench.sync()
         time.sleep(10 * period)
-    bench.sync()                         # after the backlog: a SYNC answered in time steps the model
-    answered = 0
-    while answered < 7:
-        bench.expect(lambda m: m.arbitration_id == 0x18A, "measuring module TPDO1 of every SYNC")
-        answered += 1
     deadline = time.monotonic() + WAIT
-    while bench.rig.sync_count < 3 + 7 and time.monotonic() < deadline:
+    while bench.rig.sync_count < count_before + 6 and time.monotonic() < deadline:
         time.sleep(period)
+    assert bench.rig.syncs_dropped - dropped_before == 6
+    assert bench.model.time == time_before                 # dropped: not answered, not yet simulated
+    bench.sync()                         # after the backlog: a SYNC on time is answered
+    bench.expect(lambda m: m.arbitration_id == 0x18A, "measuring module TPDO1 of the SYNC on time")
     time.sleep(5 * period)
-    assert bench.rig.model_steps_deferred - steps_before >= 5
-    # The catch-up is one step of at most max_step (10 ms), not the 20+ ms the backlog lasted.
-    assert 0.0 < bench.model.time - time_before <= 2 * bench.rig.max_step + 1e-9
+    assert not any(m.arbitration_id == 0x18A for m in bench.pending()), "a dropped SYNC was answered"
+    # The catch-up step covers the 6 dropped SYNCs' periods and the one on time.
+    assert bench.model.time - time_before == pytest.approx(7 * period, abs=1e-12)
+
+
+def test_a_ramp_on_a_slow_jittery_sync_is_followed_at_the_ramp_speed():
+    """A 50 mm/s target ramp, 0.5 mm per SYNC at a 10 ms period (the bridge's), the SYNCs delivered
+    with up to +-4 ms jitter (seed printed): the dynamic rig's spindle (15 Hz position loop) stays
+    within 5 % of 50 mm/s, because the rig's clock is the SYNC (one 0x1006 period per SYNC) and the
+    targets are interpolated over it as a CSP drive does. Handed over as a staircase the speed
+    swings within each period (it reads ~42 mm/s at the SYNCs), and stepped by the delivery times
+    it follows the jitter."""
+    import random
+
+    from vsm_sim.physics import DynamicRig
+
+    seed = int(os.environ.get("VSM_TEST_SEED") or time.time_ns() % 2**31)
+    print(f"jitter seed {seed} (VSM_TEST_SEED={seed} reproduces it)")
+    rng = random.Random(seed)
+    b = Bench(model=DynamicRig())
+    try:
+        b.start()
+        b.nmt(0x01)
+        b.expect(lambda m: m.arbitration_id == 0x701 and m.data[0] == 0x05, "operational")
+        node = b.drive_node(1)
+        period, speed = 0.010, 0.050
+        for d in b.rig.drives:
+            d.node.sdo[cia402.COMMUNICATION_CYCLE_PERIOD].raw = int(period * 1e6)
+        node.sdo[cia402.MODES_OF_OPERATION].raw = cia402.MODE_CSP
+        drive = b.rig.vsm_drives[0]
+        start = drive.position_counts
+        node.sdo[cia402.TARGET_POSITION].raw = start
+        for cw in (0x06, 0x07, 0x0F):
+            node.sdo[0x6040].raw = cw
+        assert drive.state == cia402.OPERATION_ENABLED
+        for _ in range(5):                           # settle at the enable position
+            b.sync()
+            time.sleep(period)
+        step_counts = speed * period / drive.position_scale
+        peak = []
+        for k in range(1, 23):                      # 11 mm: well inside the leg's travel
+            node.sdo[cia402.TARGET_POSITION].raw = int(round(start - k * step_counts))
+            b.sync()
+            time.sleep(max(0.0, period + rng.uniform(-0.004, 0.004)))
+            if k > 6:                                # past the start transient of the servo
+                peak.append(abs(float(b.model.actuator_velocities[0])))
+        assert b.rig.model_errors == 0, b.rig.last_model_error
+        assert 0.9 * speed <= min(peak) and max(peak) <= 1.05 * speed, " ".join(f"{v * 1e3:.2f}" for v in peak)
+    finally:
+        b.close()

@@ -544,6 +544,12 @@ class DynamicRig:
         if self._thermal and not all(v > 0.0 for v in y[_ITH:]):
             raise SimulationDiverged("chamber temperature left the positive range")
 
+    @property
+    def target_interpolation_step(self) -> float:
+        """[s] the step at which vsm_sim.devices.sim_rig hands a SYNC period's targets over
+        (sim.yaml integrator.cycle_time): a CSP drive interpolates between the targets it receives."""
+        return self.sim.cycle_time
+
     def step(self, dt: float) -> None:
         """Advance by dt [s] with RK4 sub-steps of at most cycle_time/substeps."""
         dt = float(dt)

@@ -32,9 +32,11 @@ from vsm_control.canbus.config import load_bus_config
 from vsm_control.config import ConfigError
 
 from .devices import SimRig
+from .devices.sim_rig import STALE_SYNC_PERIODS
 from .truth import Truth, ideal_truth, load_truth
 
 SERVED_CHANNEL = "vsm_rig_remote"
+STATUS_PERIOD = 5.0     # [s] between the log lines on unanswered SYNCs
 
 
 def build_model(name: str, params=None, truth: Truth | None = None):
@@ -128,7 +130,13 @@ def main(argv=None) -> int:
     print(f"vsm_sim rig ready on {where} (nodes {nodes}, model {args.model}, "
           f"truth {truth.source or 'ideal'})", flush=True)
     try:
-        stop.wait()
+        dropped = 0
+        while not stop.wait(STATUS_PERIOD):
+            if rig.syncs_dropped > dropped:     # the host starved this process: say so in its log
+                print(f"vsm_sim rig: {rig.syncs_dropped - dropped} SYNC(s) in the last {STATUS_PERIOD:.0f} s "
+                      f"waited > {STALE_SYNC_PERIODS:.0f} periods and were not answered "
+                      f"({rig.syncs_dropped} of {rig.sync_count} in all)", flush=True)
+                dropped = rig.syncs_dropped
     finally:
         if ros_node is not None:
             from .rig_ros import stop_ros_side

@@ -3,10 +3,19 @@
 SYNC step (in the bus's receive thread), for SYNC n:
   1. sample the rig (its state at t_n) and send every synchronous TPDO;
   2. apply the RPDOs received since SYNC n-1 (controlword, targets) to the CiA 402 state machines;
-  3. hand targets and power-stage states to the rig model and advance it by the time since its
-     last step (capped at max_step). A SYNC that waited in the receive queue for more than a
-     period (the host starved the process) is answered without a model step: the queued SYNCs get
-     their TPDOs first, and the model catches up in one longer step.
+  3. hand targets and power-stage states to the rig model and advance it by one SYNC period (0x1006)
+     per SYNC received since its last step: the rig's clock is the master's SYNC, as a drive's
+     interpolation is (a SYNC the host delivered late does not stretch the step its targets were
+     computed for, or the drive would see speeds the driver never commanded). The position
+     targets are interpolated linearly from the last step's to this one's, as a CSP drive does
+     over its interpolation period (0x60C2): on a slow bus (10 ms) a staircase of targets would
+     shake a 15 Hz position loop faster than the setpoint moves. A SYNC that waited in the receive
+     queue for more than a period (the host starved the process) is answered without a model
+     step: the queued SYNCs get their TPDOs first, and the model catches up over all of them in one
+     step (at most max_step). One that waited more than STALE_SYNC_PERIODS is not answered at all
+     (a device answers at once or never), but its period is simulated: a starved simulator loses
+     feedback cycles, which the driver counts, instead of building a backlog whose feedback
+     arrives seconds late, and loses no time.
 So feedback leaves within microseconds of the SYNC, and the model is called from one thread only.
 
 What the devices report of the model's true state, in this order: the truth's transducer errors
@@ -44,7 +53,13 @@ logger = logging.getLogger(__name__)
 # 500 Hz): the simulator shares its machine, and a starved thread must not look like a lost master.
 SYNC_LOSS_CYCLES = 250
 EMCY_SYNC_LOSS = 0x8700             # CiA 301 EMCY "monitoring: sync controller"
-MAX_QUEUE_LAG = 1.0    # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
+# [s] the longest model step: a longer backlog is not simulated. The RK4 sub-steps keep any step up
+# to it accurate, so a catch-up after a starved period loses no time.
+MAX_CATCH_UP_STEP = 0.1
+# A SYNC that waited longer than this many periods in the receive queue is dropped (STALE).
+STALE_SYNC_PERIODS = 3.0
+MAX_RAMP_STEPS = 50     # interpolation steps of one model step at most (a longer catch-up: coarser)
+MAX_QUEUE_LAG = 60.0   # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
 
 
 class SimRig:
@@ -52,7 +67,7 @@ class SimRig:
 
     `bus`: an open python-can bus (e.g. can.Bus(interface="virtual", channel=...)); by default one
     is opened from the configuration's interface/channel/bitrate. `max_step` caps the model step
-    when SYNCs stop or stall [s] (default 5 cycles). `sensors`: an object with
+    of a catch-up after a backlog of SYNCs [s] (default MAX_CATCH_UP_STEP). `sensors`: an object with
     `read(model) -> readings` (leg_forces, load_unit_forces, pose, actuator_positions,
     load_unit_positions), e.g. vsm_sim.sensors.RigSensors, adding noise/offset/quantisation on top
     of the model's true state; without it the devices report the true state. Fault injection
@@ -65,7 +80,7 @@ class SimRig:
                  max_step: float | None = None, sensors=None, imperfections: Imperfections | None = None):
         self.cfg = cfg
         self.model = model
-        self.max_step = 5.0 * cfg.cycle_period if max_step is None else max_step
+        self.max_step = MAX_CATCH_UP_STEP if max_step is None else max_step
         self.sensors = sensors
         self.imperfections = Imperfections() if imperfections is None else imperfections
         self._transducers_ideal = self.imperfections.transducers_ideal
@@ -83,8 +98,9 @@ class SimRig:
         self.network.heartbeats.tick_hooks.append(self._sync_watchdog)
         self._lock = threading.Lock()
         self._last_sync: float | None = None
-        self._last_step: float | None = None     # monotonic time of the last model step
+        self._unsimulated_syncs = 0              # SYNCs received since the last model step
         self.model_steps_deferred = 0            # SYNCs answered without a model step (catching up)
+        self.syncs_dropped = 0                   # SYNCs not answered: they waited > STALE_SYNC_PERIODS
         self.sync_count = 0
         self.model_step_s = 0.0           # duration of the last model step (diagnostics)
         self.started = False
@@ -156,9 +172,19 @@ class SimRig:
         return values
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        now = time.monotonic()
         with self._lock:
+            now = time.monotonic()
+            period = self.sync_period()
+            queued = time.time() - timestamp      # bus timestamps are epoch seconds (virtual, socketcan)
+            comparable = -period < queued < MAX_QUEUE_LAG
             self.sync_count += 1
+            self._last_sync = now
+            self._unsimulated_syncs += 1
+            if comparable and queued > STALE_SYNC_PERIODS * period:
+                # A backlog (the host starved this process): a device answers a SYNC at once or
+                # never, so this one gets no TPDOs; its period is simulated at the next SYNC on time.
+                self.syncs_dropped += 1
+                return
             # 1. feedback sampled at this SYNC
             self.module.sample(self._read_model())
             for dev in self.devices:
@@ -169,28 +195,30 @@ class SimRig:
             for d in self.drives:
                 d.apply_sync()
                 d.transmit_event_tpdos()
-            # 3. model advances over the coming cycle, unless this SYNC waited in the receive queue
-            #    longer than a period (the host starved this process): then answer the SYNCs first
-            #    and catch up with one longer step (at most max_step) once the queue is drained.
-            self._last_sync = now
-            queued = time.time() - timestamp      # bus timestamps are epoch seconds (virtual, socketcan)
-            behind = self.cfg.cycle_period < queued < MAX_QUEUE_LAG
-            if self._last_step is None:
-                self._last_step = now - self.cfg.cycle_period
-            if behind and now - self._last_step < self.max_step:
+            # 3. model advances over the SYNC periods since its last step, unless this SYNC waited
+            #    in the receive queue longer than a period: then answer the queued SYNCs first and
+            #    catch up once the queue is drained, or after STALE_SYNC_PERIODS of them.
+            behind = comparable and queued > period
+            if behind and self._unsimulated_syncs < STALE_SYNC_PERIODS:
                 self.model_steps_deferred += 1
                 return
-            dt = min(now - self._last_step, self.max_step)
-            self._last_step = now
+            dt = min(self._unsimulated_syncs * period, self.max_step)
+            self._unsimulated_syncs = 0
             t0 = time.perf_counter()
             try:
-                self._command_model()
-                self.model.step(dt)
+                self._advance(dt, period)
             except Exception as exc:        # a model refusing an input or diverging: keep the bus alive
                 self.model_errors += 1
                 self.last_model_error = f"{type(exc).__name__}: {exc}"
                 logger.error("rig model: %s", self.last_model_error)
             self.model_step_s = time.perf_counter() - t0
+
+    def sync_period(self) -> float:
+        """The SYNC period the master runs [s]: the drives' communication cycle period 0x1006, which
+        the driver writes at configure (on the bridge it runs slower than the rig's own bus config);
+        the bus config's cycle_period until it is written."""
+        us = self.drives[0].od_raw(cia402.COMMUNICATION_CYCLE_PERIOD) if self.drives else 0
+        return us * 1e-6 if us > 0 else self.cfg.cycle_period
 
     def _sync_watchdog(self) -> None:
         """A drive with its power stage on (OPERATION ENABLED / QUICK STOP ACTIVE) faults when the
@@ -209,27 +237,51 @@ class SimRig:
                     d.clear_fault_condition()          # resettable once the SYNC is back
                     d.state = cia402.FAULT             # no SYNC to finish the reaction: power off now
 
-    def _command_model(self) -> None:
-        """Targets and power-stage states to the model; a setter is only called when its input
-        changed (the model validates every call, and at rest nothing changes)."""
+    def _advance(self, dt: float, period: float) -> None:
+        """The model over dt [s], the position targets (VSM drives, load unit in position mode)
+        ramped from the ones handed over at the last step to the present ones in steps of the
+        model's target_interpolation_step (a model without it, e.g. the quasi-static one: one step).
+        A catch-up over several periods is ramped the same way: one target jump of n cycles' travel
+        is not what the drive would have followed (its P loop would run it to its speed limit)."""
+        new = self._targets()
+        old = self._sent.get("ramp_from")
+        self._sent["ramp_from"] = new
+        step = getattr(self.model, "target_interpolation_step", None)
+        n = 1 if step is None else min(MAX_RAMP_STEPS, max(1, round(dt / step)))
+        if old is None or n == 1 or old == new or old[0] != new[0]:
+            self._command_model(new)
+            self.model.step(dt)
+            return
+        for j in range(1, n + 1):
+            f = j / n
+            self._command_model(tuple(tuple(a + (b - a) * f for a, b in zip(va, vb)) if isinstance(va, tuple)
+                                      else vb for va, vb in zip(old, new)))
+            self.model.step(dt / n)
+
+    def _targets(self) -> tuple:
+        """(load-unit mode, VSM position targets [m], load-unit targets [m] or [N]) at this SYNC."""
+        vsm = tuple(d.position_target_m() for d in self.vsm_drives)
+        if self.load_drives and all(d.power_stage_following and d.mode == cia402.MODE_CST
+                                    for d in self.load_drives):
+            return ("force", vsm, tuple(d.force_target_n() for d in self.load_drives))
+        # Mixed or position: a drive not in force mode holds/follows its position.
+        return ("position", vsm, tuple(d.position_target_m() for d in self.load_drives))
+
+    def _command_model(self, targets: tuple) -> None:
+        """Power-stage states and `targets` (SimRig._targets' form) to the model; a setter is only
+        called when its input changed (the model validates every call, and at rest nothing changes)."""
         m = self.model
         enabled = tuple([d.power_stage_following for d in self.drives] + [False] * (2 - len(self.load_drives)))
         if enabled != self._sent.get("enabled"):
             m.set_drives_enabled(np.array(enabled, dtype=bool))
             self._sent["enabled"] = enabled
-        targets = tuple(d.position_target_m() for d in self.vsm_drives)
-        if targets != self._sent.get("targets"):
-            m.set_actuator_targets(np.array(targets))
-            self._sent["targets"] = targets
-        if self.load_drives:
-            if all(d.power_stage_following and d.mode == cia402.MODE_CST for d in self.load_drives):
-                load = ("force", tuple(d.force_target_n() for d in self.load_drives))
-            else:
-                # Mixed or position: a drive not in force mode holds/follows its position.
-                load = ("position", tuple(d.position_target_m() for d in self.load_drives))
-            if load != self._sent.get("load"):
-                m.set_load_unit_targets(np.array(load[1]), load[0])
-                self._sent["load"] = load
+        mode, vsm, load = targets
+        if vsm != self._sent.get("targets"):
+            m.set_actuator_targets(np.array(vsm))
+            self._sent["targets"] = vsm
+        if self.load_drives and (mode, load) != self._sent.get("load"):
+            m.set_load_unit_targets(np.array(load), mode)
+            self._sent["load"] = (mode, load)
 
     def set_fixture(self, vent_springs: bool, detach_load_unit: bool, pin_ankle: bool) -> dict[str, bool]:
         """The workshop fixtures of commissioning on the rig model (vsm_sim.physics.DynamicRig.set_fixtures:
