@@ -11,12 +11,14 @@ from __future__ import annotations
 import signal
 
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import JointState
 
 from support.driver_process import STARTUP_TIMEOUT, DriverProcess, free_port
 from vsm_control import topics
+from vsm_control.config import config_path
 from vsm_interfaces.msg import RigState
 
 pytestmark = pytest.mark.integration
@@ -74,13 +76,15 @@ def test_a_namespace_moves_every_topic_and_the_parameter_file_is_read(probe, sim
         assert not {"/vsm/rig_state", "/joint_states"} & published
         assert {"/rig1/vsm/actuator_command", "/rig1/vsm/load_command"} <= subscribed
         assert {"/rig1/vsm/recover", "/rig1/vsm_driver/change_state", "/rig1/vsm_driver/get_state"} <= services
-        # config/probe/driver_sim.yaml (keyed /**) is in force for /rig1/vsm_driver:
+        # vsm_bringup's driver_sim.yaml (keyed /**) is in force for /rig1/vsm_driver:
         client = probe.create_client(GetParameters, "/rig1/vsm_driver/get_parameters")
         names = ["cycle_period", "feedback_missed_cycles", "heartbeat_timeout", "interface"]
         values = probe._call(client, GetParameters.Request(names=names)).values
-        assert values[0].double_value == pytest.approx(0.004)
-        assert values[1].integer_value == 100
-        assert values[2].double_value == pytest.approx(0.5)
-        assert values[3].string_value == "remote"
+        with open(config_path("driver_sim.yaml", package="vsm_bringup")) as f:
+            file_params = yaml.safe_load(f)["/**"]["ros__parameters"]
+        assert values[0].double_value == pytest.approx(file_params["cycle_period"])
+        assert values[1].integer_value == file_params["feedback_missed_cycles"]
+        assert values[2].double_value == pytest.approx(file_params["heartbeat_timeout"])
+        assert values[3].string_value == file_params["interface"] == "remote"
     finally:
         assert driver.stop() == 0, driver.text()[-3000:]

@@ -25,12 +25,12 @@ from vsm_control.config import config_path
 from vsm_control.topics import DRIVER_NODE
 
 
-# The websocket bridge between processes carries the 13 frames of a cycle completely at 250 Hz but
-# not at 500 Hz (python-can-remote in Python on 2 cores); the rig's CAN bus itself runs 500 Hz. The
-# simulated rig process (dynamic model, sensor noise, homing, its ROS node with the true state) used
-# 80-93 % of a core at 250 Hz and fell behind: SDO answers queued for seconds behind the cycle's
-# frames and homing at activate timed out. 200 Hz leaves it room (RigState every 2nd cycle, 100 Hz).
-BRIDGE_CYCLE_PERIOD = 0.005  # [s]
+# The cycle on the loopback bridge between the simulated rig process and the driver. The rig's own
+# CAN bus runs 2 ms (config/can_bus.yaml); here four Python processes share 2 cores: the rig (its
+# dynamic model alone costs ~0.2 core-s per simulated second), the driver, the controller and a
+# test or the demo. At 4-5 ms the rig's receive queue grew to seconds (py-spy; SYNC ages logged in
+# the rig), so feedback and SDO answers came late. 100 Hz is the controller's and RigState's rate.
+BRIDGE_CYCLE_PERIOD = 0.010  # [s]
 
 
 def executable(package: str, name: str) -> str:

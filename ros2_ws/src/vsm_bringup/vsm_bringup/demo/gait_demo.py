@@ -18,9 +18,8 @@ core) of its own. Inside the driver's process (`--rig in-driver`, in-process vir
 cycle) the model's physics step, the simulated devices and the driver share one interpreter lock;
 on this 2-core VM, with the controller and this process running too, a busy host then starves
 the simulated devices for 50-200 ms now and then, and the driver faults (feedback or heartbeat
-lost), as it should for a real device that went silent. The bridge carries the 13 frames of a cycle
-completely at 250 Hz, but the simulated rig process keeps up only at about 200 Hz, so the driver runs a
-5 ms cycle in this mode (BRIDGE_CYCLE_PERIOD).
+lost), as it should for a real device that went silent. On the bridge the driver runs a 10 ms cycle
+(BRIDGE_CYCLE_PERIOD says why).
 """
 from __future__ import annotations
 
@@ -331,7 +330,7 @@ def main(argv=None) -> int:
                         help="rig parameters the driver, the controller and the demo use (config/rig.yaml format, "
                              "e.g. the output of ./vsm calibrate); default: config/rig.yaml")
     parser.add_argument("--rig", choices=("process", "in-driver"), default="process",
-                        help="simulated rig as its own process behind a loopback CAN bridge (default, 5 ms "
+                        help="simulated rig as its own process behind a loopback CAN bridge (default, 10 ms "
                              "cycle) or beside the driver in one process on the virtual bus (2 ms cycle, "
                              "vsm_bringup rig_with_driver)")
     args, _ros_args = parser.parse_known_args(argv if argv is not None else sys.argv[1:])

@@ -26,7 +26,7 @@ from vsm_sim.truth import ideal_truth, load_truth
 from .plan import GridPoint
 from .holds import ExperimentFailed, Hold
 
-SAMPLE_PERIOD = 0.012      # [s] RigState every 3 cycles of the bridge's 4 ms (83 Hz), as the ROS path
+SAMPLE_PERIOD = 0.010      # [s] as the ROS path: RigState at 100 Hz (config/driver.yaml rig_state_rate)
 
 
 class DirectRunner:

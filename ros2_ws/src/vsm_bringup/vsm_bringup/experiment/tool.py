@@ -73,7 +73,7 @@ def parse_args(argv):
                          "dynamic rig model in this process (a fast check of the method, no ROS)")
     st.add_argument("--rig", choices=("process", "in-driver"), default="process",
                     help="ros executor: the simulated rig as its own process behind a loopback CAN bridge (default, "
-                         "4 ms cycle) or beside the driver in one process on the virtual bus (2 ms cycle)")
+                         "10 ms cycle) or beside the driver in one process on the virtual bus (2 ms cycle)")
     st.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
     return ap.parse_args(argv)
 
