@@ -27,8 +27,7 @@ import time
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -136,8 +135,7 @@ class ControllerNode(Node):
         self.state_pub = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.STATE_QOS)
         self.create_subscription(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, self._on_setpoint, topics.COMMAND_QOS)
         self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.STATE_QOS)
-        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve, qos_profile=SERVICE_QOS,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(SolveInverse, topics.SOLVE_INVERSE, self._on_solve, qos_profile=SERVICE_QOS)
         self.add_on_set_parameters_callback(self._on_parameters)
         period = 1.0 / self.get_parameter("command_rate").value
         self.create_timer(period, self._on_timer)
@@ -382,7 +380,10 @@ def main(args=None) -> None:
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     node = None
-    executor = MultiThreadedExecutor(num_threads=2)     # the control step and SolveInverse
+    # One thread: a SolveInverse request delays the next control step by its solve (milliseconds).
+    # rclpy's MultiThreadedExecutor would run it beside the step, but its wait-set bookkeeping costs
+    # ~40 % more CPU than the control itself at 100 Hz (py-spy), which the 2-core sim host lacks.
+    executor = SingleThreadedExecutor()
     try:
         node = ControllerNode()
         executor.add_node(node)
