@@ -4,6 +4,7 @@ virtual): lifecycle transitions, RigState / joint_states / diagnostics content, 
 ROS, a refused bus configuration, and the recover service. Needs the built workspace (vsm_interfaces)."""
 from __future__ import annotations
 
+import gc
 import itertools
 import os
 import threading
@@ -70,19 +71,25 @@ class RosBench:
         self.thread.start()
 
     def close(self):
-        state = self.node._state_machine.current_state[0]
-        if state == State.PRIMARY_STATE_ACTIVE:
-            self.transition(Transition.TRANSITION_DEACTIVATE)
-            state = State.PRIMARY_STATE_INACTIVE
-        if state == State.PRIMARY_STATE_INACTIVE:
-            self.transition(Transition.TRANSITION_CLEANUP)
-        self.executor.shutdown()
-        self.thread.join(timeout=2.0)
-        self.node.safe_stop()
-        self.probe.destroy_node()
-        self.node.destroy_node()
-        rclpy.shutdown()
-        self.sim.stop()
+        try:
+            state = self.node._state_machine.current_state[0]
+            if state == State.PRIMARY_STATE_ACTIVE:
+                self.transition(Transition.TRANSITION_DEACTIVATE)
+                state = State.PRIMARY_STATE_INACTIVE
+            if state == State.PRIMARY_STATE_INACTIVE:
+                self.transition(Transition.TRANSITION_CLEANUP)
+        finally:
+            self.executor.shutdown()
+            self.thread.join(timeout=2.0)
+            self.node.safe_stop()
+            self.probe.destroy_node()
+            self.node.destroy_node()
+            rclpy.try_shutdown()
+            self.sim.stop()
+            # The nodes sit in reference cycles: collected now, their context's DDS participant goes
+            # with them (a dozen left to a later full collection and this process's new contexts no
+            # longer discover their own services).
+            gc.collect()
 
     def wait_until(self, cond, what: str, timeout: float = WAIT):
         deadline = time.monotonic() + timeout

@@ -49,6 +49,34 @@ def test_timer_slack_switch_interval_and_affinity_are_applied_and_restored():
     assert len(os.sched_getaffinity(0)) >= 1                            # this thread untouched
 
 
+def test_gc_freeze_holds_while_the_cycle_runs_and_frozen_garbage_is_collectable_after():
+    """gc.freeze() while the cycle thread runs; unfrozen when it ends, so a cycle of objects that
+    became garbage meanwhile (a stopped node and its rclpy context) is collected again."""
+    import gc
+    import weakref
+
+    class Cyclic:
+        pass
+
+    garbage = Cyclic()
+    garbage.self = garbage
+    ref = weakref.ref(garbage)
+    del garbage
+    out = {}
+
+    def run():
+        settings = apply_cycle_thread_settings(dataclasses.replace(CFG, gc_freeze=True), 0.0007)
+        out["frozen"] = gc.get_freeze_count()
+        restore(settings)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join(10.0)
+    assert out["frozen"] > 0 and gc.get_freeze_count() == 0
+    gc.collect()
+    assert ref() is None
+
+
 def test_refused_settings_are_logged_with_the_reason_and_the_thread_runs_on(caplog):
     cfg = dataclasses.replace(CFG, cpu_affinity=(4095,), gc_freeze=False)     # no such CPU
     with caplog.at_level(logging.WARNING, logger="vsm_control.driver.realtime"):

@@ -13,6 +13,8 @@ thread runs on without it: the rig's safety never depends on them, only the timi
   gil_switch_interval   sys.setswitchinterval while the cycle runs (Python's 5 ms default would let
                         another thread keep the GIL for most of a 2 ms period); restored at the end
   gc_freeze             gc.freeze(): the long-lived objects (object dictionaries, ...) leave the GC's scans
+                        while the cycle runs; gc.unfreeze() when it ends (frozen garbage is never
+                        collected: a stopped node's rclpy context would keep its DDS participant)
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ class ThreadSettings:
     refused: list[str] = field(default_factory=list)
     previous_switch_interval: float | None = None
     locked_memory: bool = False
+    frozen: bool = False
     #: what is in force in the thread after applying: e.g. "SCHED_FIFO 50" or "SCHED_OTHER"
     policy: str = ""
     affinity: tuple[int, ...] = ()
@@ -110,13 +113,17 @@ def apply_cycle_thread_settings(cfg: BusConfig, switch_interval: float) -> Threa
     sys.setswitchinterval(switch_interval)
     if cfg.gc_freeze:
         gc.freeze()
+        out.frozen = True
         out.applied.append("gc frozen")
     return out
 
 
 def restore(settings: ThreadSettings) -> None:
-    """Undo the process-wide part (GIL switch interval, locked memory) when the cycle thread ends."""
+    """Undo the process-wide part (GIL switch interval, locked memory, frozen GC) when the cycle thread ends."""
     global _memory_lockers
+    if settings.frozen:
+        settings.frozen = False
+        gc.unfreeze()
     if settings.previous_switch_interval is not None:
         sys.setswitchinterval(settings.previous_switch_interval)
     if settings.locked_memory:
