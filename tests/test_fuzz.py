@@ -1,5 +1,5 @@
 """Fuzz test of the whole rig: random and extreme values at every command topic and service while the
-simulated rig (its own process, dynamic model, sensor noise), the driver (remote bridge, 5 ms) and
+simulated rig (its own process, dynamic model, sensor noise), the driver (remote bridge, 10 ms) and
 the controller run, each a separate process over DDS. The invariants are checked against the rig's
 own truth (vsm_sim/true_state), not against what the driver measured:
 
@@ -38,6 +38,8 @@ from vsm_interfaces.msg import LoadCommand, RigState, StiffnessSetpoint
 from vsm_interfaces.srv import InjectFault, SolveInverse, Tare
 
 pytestmark = pytest.mark.integration
+
+CLAIM_TIMEOUT = 1.0      # [s] for a command-authority claim during the fuzz
 
 POSE_TOL = 3e-3           # [rad] as tests/test_rig_integration.py
 TRACK_TIMEOUT = 40.0      # [s]
@@ -91,6 +93,7 @@ class Fuzzer:
         self.rng = random.Random(seed)
         self.v = Values(self.rng, limits)
         self.cmd = DirectCommands(rig)
+        self.cmd.claim_timeout = CLAIM_TIMEOUT     # the fuzz goes on while the driver cannot answer
         node = rig
         self.clients = {
             "solve": node.create_client(SolveInverse, topics.SOLVE_INVERSE),
@@ -116,8 +119,14 @@ class Fuzzer:
         lim = self.limits
         lengths = [self.v.length(lo, hi) for lo, hi in zip(lim.actuator_min, lim.actuator_max)]
         vel = self.rng.choice((0.0, math.nan, lim.vsm_velocity_limit, 1e9, -0.01, math.inf, 0.001))
-        self.cmd.actuators(lengths, vel, stamp=self.v.stamp(self._now_ns()))
-        self._count("ActuatorCommand")
+        try:
+            # half of them claim first: refused while the controller commands (it holds the actuators)
+            self.cmd.actuators(lengths, vel, stamp=self.v.stamp(self._now_ns()), claim_first=self.rng.random() < 0.5)
+            self._count("ActuatorCommand")
+        except RuntimeError:
+            self._count("actuator claim refused")
+        except TimeoutError:         # the driver unconfigured by a fuzzed transition: no service
+            self._count("actuator claim unanswered")
 
     def load_command(self) -> None:
         lim = self.limits
@@ -128,8 +137,13 @@ class Fuzzer:
             legs = [self.rng.choice((lim.load_max_force, -lim.load_max_force, self.v.number(300.0)))
                     for _ in range(2)]
         torque = [self.v.number(30.0) for _ in range(2)]
-        self.cmd.load(mode, torque, legs, stamp=self.v.stamp(self._now_ns()))
-        self._count("LoadCommand")
+        try:
+            self.cmd.load(mode, torque, legs, stamp=self.v.stamp(self._now_ns()))    # claims the load unit
+            self._count("LoadCommand")
+        except RuntimeError:
+            self._count("load claim refused")
+        except TimeoutError:
+            self._count("load claim unanswered")
 
     def setpoint(self) -> None:
         sp = StiffnessSetpoint()

@@ -13,8 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vsm_control import topics
+from vsm_control.authority_client import claim
 from vsm_interfaces.msg import ActuatorCommand, ControllerState, LoadCommand, RigState, SimTruth
+from vsm_interfaces.srv import CommandAuthority
 from vsm_sim.true_state import TRUE_STATE_TOPIC
+
+CLAIM_TIMEOUT = 20.0     # [s] for the driver's answer to a command-authority claim
+CLAIM_RETRY = 0.5        # [s] RigState shows a new holder one message after the grant
 
 
 @dataclass
@@ -85,6 +90,7 @@ class TruthWatch:
         self.last: SimTruth | None = None
         self.nan_rig_states = 0
         self.nan_controller_states = 0
+        self._setpoint_in_force = False
         self.fault_reasons: list[str] = []
         self.clamps: set[str] = set()
         node.create_subscription(SimTruth, TRUE_STATE_TOPIC, self._on_truth, 100)
@@ -112,29 +118,59 @@ class TruthWatch:
         self.clamps.update(msg.soft_limit_clamped)
 
     def _on_controller_state(self, msg: ControllerState) -> None:
+        # The setpoint in force has a NaN pose until the first valid one (ControllerState.msg);
+        # a NaN after a finite one is a NaN the controller accepted.
         sp = msg.setpoint
-        if not all(math.isfinite(v) for v in (sp.pitch, sp.roll)):
+        finite = all(math.isfinite(v) for v in (sp.pitch, sp.roll))
+        self._setpoint_in_force = self._setpoint_in_force or finite
+        if self._setpoint_in_force and not finite:
             self.nan_controller_states += 1
 
 
 class DirectCommands:
-    """ActuatorCommand / LoadCommand publishers of a test node (the test stands in for a controller)."""
+    """ActuatorCommand / LoadCommand publishers of a test node (the test stands in for a controller):
+    it claims each resource's command authority before its first command to it, and again whenever
+    RigState shows another holder or none (e.g. after the driver's deactivate), and names itself
+    (header.frame_id) in every command."""
 
     def __init__(self, node):
         self.node = node
+        self.client_id = node.get_fully_qualified_name()
         self.actuator_pub = node.create_publisher(ActuatorCommand, topics.ACTUATOR_COMMAND, topics.COMMAND_QOS)
         self.load_pub = node.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
+        self._claimed_at = {}
+        self.claim_timeout = CLAIM_TIMEOUT
 
-    def actuators(self, lengths, velocity_limit: float = 0.0, stamp=None) -> None:
+    def _hold(self, resource: int, holder: str) -> None:
+        """Claim `resource` unless RigState (`holder`: its field for it) shows this node holding it;
+        at most once per CLAIM_RETRY while the RigState still shows the old holder."""
+        now = time.monotonic()
+        if holder == self.client_id or now - self._claimed_at.get(resource, -math.inf) < CLAIM_RETRY:
+            return
+        self._claimed_at[resource] = now          # a refused or unanswered claim is retried after CLAIM_RETRY too
+        claim(self.node, self.client_id, resource, self.node.spin, self.claim_timeout)
+
+    def _holder(self, field: str) -> str:
+        rs = getattr(self.node, "rig_state", None)
+        return getattr(rs, field) if rs is not None else ""
+
+    def actuators(self, lengths, velocity_limit: float = 0.0, stamp=None, claim_first: bool = True) -> None:
+        """`claim_first` False: send without claiming (a test of the authority itself)."""
+        if claim_first:
+            self._hold(CommandAuthority.Request.RESOURCE_ACTUATORS, self._holder("command_authority"))
         cmd = ActuatorCommand()
         cmd.header.stamp = stamp if stamp is not None else self.node.get_clock().now().to_msg()
+        cmd.header.frame_id = self.client_id
         cmd.actuator_lengths = [float(v) for v in lengths]
         cmd.velocity_limit = float(velocity_limit)
         self.actuator_pub.publish(cmd)
 
-    def load(self, mode: int, torque=(0.0, 0.0), leg_targets=(0.0, 0.0), stamp=None) -> None:
+    def load(self, mode: int, torque=(0.0, 0.0), leg_targets=(0.0, 0.0), stamp=None, claim_first: bool = True) -> None:
+        if claim_first:
+            self._hold(CommandAuthority.Request.RESOURCE_LOAD_UNIT, self._holder("load_unit_authority"))
         cmd = LoadCommand()
         cmd.header.stamp = stamp if stamp is not None else self.node.get_clock().now().to_msg()
+        cmd.header.frame_id = self.client_id
         cmd.mode = int(mode)
         cmd.torque = [float(v) for v in torque]
         cmd.leg_targets = [float(v) for v in leg_targets]

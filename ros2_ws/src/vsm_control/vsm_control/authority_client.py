@@ -77,21 +77,26 @@ class AuthorityClient:
 
 
 def claim(node, client_id: str, resources: int, spin, timeout: float) -> CommandAuthority.Response:
-    """Claim and wait for the answer, spinning with `spin(seconds)`; raises TimeoutError, or
-    RuntimeError with the driver's reason when refused."""
+    """Claim and wait for the answer, spinning with `spin(seconds)`; a claim unanswered for
+    ANSWER_TIMEOUT is sent again (the first may have gone to a server that is gone). Raises
+    TimeoutError, or RuntimeError with the driver's reason when refused."""
     client = AuthorityClient(node, client_id, resources)
     deadline = time.monotonic() + timeout
-    while not client.client.service_is_ready():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"service {topics.COMMAND_AUTHORITY} not available after {timeout:g} s")
-        spin(0.02)
-    future = client.claim_async()
-    while not future.done():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"no answer from {topics.COMMAND_AUTHORITY} after {timeout:g} s")
-        spin(0.02)
-    answer = future.result()
+    try:
+        while not client.client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"service {topics.COMMAND_AUTHORITY} not available after {timeout:g} s")
+            spin(0.02)
+        future = client.claim_async()
+        while future is None or not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no answer from {topics.COMMAND_AUTHORITY} after {timeout:g} s")
+            spin(0.02)
+            if (future is None or not future.done()) and not client.in_flight():
+                future = client.claim_async()
+        answer = future.result()
+    finally:
+        node.destroy_client(client.client)
     if not answer.success:
         raise RuntimeError(f"command authority refused: {answer.message}")
-    node.destroy_client(client.client)
     return answer
