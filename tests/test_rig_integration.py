@@ -168,7 +168,7 @@ def test_fault_mid_run_safe_state_and_recover_without_jump(healthy, fault, targe
     assert not rig.rig_state.enabled
     rig.wait(lambda: rig.controller_state.status == ControllerState.STATUS_RIG_FAULT, FAULT_TIMEOUT,
              "controller reports the rig fault")
-    at_fault = _positions(rig)
+    at_fault = rig.wait_actuators_at_rest()      # after the quick stop of a moving rig
     rig.inject("clear")
     # The driver refuses to recover while the cause persists (e.g. the module's TPDOs not back yet).
     answers = []
@@ -183,12 +183,15 @@ def test_driver_process_killed_then_restarted_without_jump(healthy):
     rig = healthy
     rig.send_setpoint(0.05, 0.0)
     rig.wait_pose((0.05, 0.0), POSE_TOL, STEP_TIMEOUT)
-    before = _positions(rig)
+    before = rig.wait_actuators_at_rest()      # the pose enters its tolerance before the ramp ends
     rig.driver.kill()
-    seen = rig.rig_states_seen
+    killed_at = time.time()                      # the process is gone (kill waits for it)
     rig.wait(lambda: rig.controller_state.status == ControllerState.STATUS_NO_RIG_STATE, FAULT_TIMEOUT,
              "controller reports the lost rig state")
-    assert rig.rig_states_seen - seen < 5
+    # Nothing was published after the kill: the last RigState received (the reader may still have
+    # been working through its queue) was stamped before it.
+    stamp = rig.rig_state.header.stamp
+    assert stamp.sec + 1e-9 * stamp.nanosec < killed_at
     rig.start_driver()
     np.testing.assert_allclose(_positions(rig), before, atol=NO_JUMP)
     rig.wait_stationary()
@@ -199,7 +202,7 @@ def test_controller_process_killed_watchdog_holds(healthy):
     rig = healthy
     rig.send_setpoint(0.04, 0.03)
     rig.wait_pose((0.04, 0.03), POSE_TOL, STEP_TIMEOUT)
-    before = _positions(rig)
+    before = rig.wait_actuators_at_rest()
     rig.controller.kill()
     rig.wait(lambda: rig.rig_state.holding, FAULT_TIMEOUT, "the driver's command watchdog holds")
     assert rig.rig_state.enabled and rig.rig_state.bus_state != RigState.BUS_FAULT

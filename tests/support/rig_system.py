@@ -34,6 +34,7 @@ from vsm_interfaces.srv import CommandAuthority, InjectFault
 
 STARTUP_TIMEOUT = 40.0      # [s] process start + DDS discovery (0-3 s here) + CANopen configure
 SERVICE_TIMEOUT = 20.0      # [s]
+DRAIN_LIMIT = 500           # callbacks per spin at most (a flood cannot keep spin from returning)
 
 
 class RigSystem(Node):
@@ -48,12 +49,13 @@ class RigSystem(Node):
         self.controller_state: ControllerState | None = None
         self.commands: list[ActuatorCommand] = []
         self.rig_states_seen = 0
+        self._received = 0            # messages received by the callbacks above (spin's drain)
         #: every ControllerState received (bounded): a rejection is reported by one message only
         self.controller_states: deque[ControllerState] = deque(maxlen=2000)
         self.create_subscription(RigState, topics.RIG_STATE, self._on_rig_state, topics.MONITOR_QOS)
         self.create_subscription(ControllerState, topics.CONTROLLER_STATE, self._on_controller_state,
                                  topics.MONITOR_QOS)
-        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, self.commands.append, topics.MONITOR_QOS)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR_COMMAND, self._on_command, topics.MONITOR_QOS)
         self.setpoint_pub = self.create_publisher(StiffnessSetpoint, topics.STIFFNESS_SETPOINT, topics.COMMAND_QOS)
         self.load_pub = self.create_publisher(LoadCommand, topics.LOAD_COMMAND, topics.COMMAND_QOS)
         self._spinner = NodeSpinner(self)
@@ -74,14 +76,29 @@ class RigSystem(Node):
     def _on_controller_state(self, msg: ControllerState) -> None:
         self.controller_state = msg
         self.controller_states.append(msg)
+        self._received += 1
 
     def _on_rig_state(self, msg: RigState) -> None:
         self.rig_state = msg
         self.rig_states_seen += 1
+        self._received += 1
+
+    def _on_command(self, msg: ActuatorCommand) -> None:
+        self.commands.append(msg)
+        self._received += 1
 
     # -- waiting ---------------------------------------------------------------------------------
     def spin(self, timeout: float = 0.01) -> None:
+        """Run the callbacks ready within `timeout` [s], then every message already queued: a wait's
+        condition is evaluated once per drain, so the readers never fall behind the publishers
+        (one message per condition check did, by over a second, and their KEEP_LAST queues then
+        dropped messages)."""
         self._spinner(timeout)
+        for _ in range(DRAIN_LIMIT):
+            before = self._received
+            self._spinner(0.0)
+            if self._received == before:
+                break
 
     def wait(self, condition, timeout: float, what: str) -> None:
         wait_until(condition, timeout, self.spin, what)
@@ -109,6 +126,19 @@ class RigSystem(Node):
         target = np.asarray(target, dtype=float)
         self.wait(lambda: self.rig_state is not None and np.max(np.abs(self.pose() - target)) < tolerance,
                   timeout, f"pose within {tolerance} rad of {target.tolist()}")
+
+    def wait_actuators_at_rest(self, tolerance: float = 2e-5, count: int = 20, timeout: float = 10.0) -> np.ndarray:
+        """The actuator positions [m] once `count` consecutive RigStates agree within `tolerance` [m]
+        (e.g. after a quick stop has ended)."""
+        recent: deque[np.ndarray] = deque(maxlen=count)
+        seen = [self.rig_states_seen]
+        def at_rest():
+            if self.rig_states_seen > seen[0]:
+                seen[0] = self.rig_states_seen
+                recent.append(np.array(self.rig_state.actuator_positions))
+            return len(recent) == count and float(np.ptp(np.array(recent), axis=0).max()) < tolerance
+        self.wait(at_rest, timeout, f"actuators at rest within {tolerance} m over {count} RigStates")
+        return recent[-1]
 
     def wait_stationary(self, tolerance: float = 2e-4, window: float = 1.0, timeout: float = 20.0) -> np.ndarray:
         """Wait until the mean pose over consecutive `window`-s windows changes by < tolerance [rad]."""
@@ -222,14 +252,18 @@ def rig_system(log_dir: Path, start: Callable[[RigSystem], None] = RigSystem.sta
     """rclpy initialised and a RigSystem(log_dir, **kwargs) started by `start(system)` (default: rig,
     driver, controller); on a failure its processes' logs are printed; afterwards every process stopped."""
     rclpy.init()
-    system = RigSystem(log_dir, **kwargs)
     try:
-        start(system)
-        yield system
-    except Exception:
-        print(system.logs())
-        raise
+        system = RigSystem(log_dir, **kwargs)
+        try:
+            start(system)
+            yield system
+        except Exception:
+            print(system.logs())
+            raise
+        finally:
+            try:
+                system.stop()
+            finally:
+                system.destroy_node()
     finally:
-        system.stop()
-        system.destroy_node()
-        rclpy.shutdown()
+        rclpy.try_shutdown()      # whatever failed: the next test module inits its own context

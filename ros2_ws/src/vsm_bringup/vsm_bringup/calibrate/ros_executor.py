@@ -307,7 +307,11 @@ def ros_session(args, settings, nominal, logs: Path, say, require_services: bool
                for a in ("-p", f"{k}:={v}")]
         processes = [driver_process(logs, "driver_rig.yaml", [*bus, *overlay], rig_params=nominal.source)]
     rclpy.init()
-    node = CalibrationNode()
+    try:
+        node = CalibrationNode()
+    except BaseException:
+        rclpy.try_shutdown()
+        raise
     lifecycle = LifecycleClient(node, spin=node.spin)
     active = False
     try:
@@ -332,7 +336,9 @@ def ros_session(args, settings, nominal, logs: Path, say, require_services: bool
                 lifecycle.transition("deactivate")
         except (TimeoutError, RuntimeError) as exc:
             say(f"deactivate: {exc}")
-        for proc in reversed(processes):
-            proc.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            for proc in reversed(processes):
+                proc.stop()
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()

@@ -257,7 +257,11 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
         processes = [rig_process(logs, port, ros=False, truth=args.truth),
                      remote_rig_driver_process(logs, port, rig_params=params_path, extra=overlay)]
     rclpy.init()
-    node = ExperimentNode()
+    try:
+        node = ExperimentNode()
+    except BaseException:
+        rclpy.try_shutdown()
+        raise
     lifecycle = LifecycleClient(node, spin=node.spin)
     active = False
     runner = Runner(node, params, settings, say)
@@ -293,10 +297,12 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
                 lifecycle.transition("deactivate")
         except (TimeoutError, RuntimeError) as exc:
             say(f"deactivate: {exc}")
-        for proc in reversed(processes):
-            proc.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            for proc in reversed(processes):
+                proc.stop()
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
 
 
 def _logged(log: Path, marker: str) -> str:
