@@ -23,7 +23,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from accuracy import check_truth_report
+from accuracy import FRICTION_TOL_ROS, Z_MAX_ROS, check_truth_report
 from support.cli import domain_for
 from vsm_bringup.calibrate.ros_executor import ros_session
 from vsm_bringup.system import executable
@@ -101,4 +101,5 @@ def test_calibrate_through_the_driver(tmp_path):
                           text=True, timeout=CLI_TIMEOUT)
     print(proc.stdout[-4000:])
     assert proc.returncode == 0, proc.stdout[-3000:]
-    check_truth_report(json.loads((report / "summary.json").read_text())["against_truth"])
+    check_truth_report(json.loads((report / "summary.json").read_text())["against_truth"],
+                       friction_tol=FRICTION_TOL_ROS, z_max=Z_MAX_ROS)

@@ -124,3 +124,19 @@ def test_written_file_loads_and_round_trips(solved, tmp_path):
     assert set(std) == set(NAMES) and all(s > 0 for s in std.values())
     assert back.calibration.metadata["residuals"]["after"]["whitened_rms"] == res.after.whitened_rms
     assert back.calibration.metadata["not_identified"] == res.identifiability.not_identified
+
+
+def test_data_noisier_than_the_tare_says_widen_the_reported_std():
+    """The tare states a third of the sensors' true noise (what a noise model that lacks an error
+    source does): the fit sees whitened residuals of ~2.5-3 and reports the std the data support
+    (Birge ratio): the errors stay within 5 std, mean (error/std)^2 <= 3 (the fit weighs the data
+    9x too heavily against the prior, so the weak directions carry a little more error than with
+    the right noise); at the tare's std the data-determined parameters' (error/std)^2 would be
+    s^2 ~ 9 times larger."""
+    nom, theta, samples, tare = _problem(303)
+    optimistic = TareResult(tare.force_offsets, tare.force_std / 3.0, tare.angle_offsets, tare.angle_std / 3.0,
+                            tare.samples)
+    res = fit(samples, optimistic, nom, SETTINGS)
+    assert 2.0 <= res.after.whitened_rms <= 3.5
+    z = (res.theta - theta) / res.std
+    assert np.max(np.abs(z)) <= 5.0 and 0.2 <= float(np.mean(z ** 2)) <= 3.0, float(np.mean(z ** 2))

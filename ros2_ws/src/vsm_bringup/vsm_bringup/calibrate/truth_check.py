@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from vsm_control.calibration import evaluation
-from vsm_control.calibration.parameters import theta_of
+from vsm_control.calibration.parameters import NAMES, theta_of
 from vsm_control.model import gait
 from vsm_control.model.calibration import SensorCalibration
 from vsm_control.model.params import VSMParams
@@ -59,6 +59,7 @@ def truth_report(nominal: VSMParams, calibrated: VSMParams, truth: Truth, theta,
     before, after = held_out(nominal, truth), held_out(calibrated, truth)
     out = {"truth": str(truth.source) if truth.source else None,
            "parameter_error_over_std_max": float(np.max(np.abs(err / std))),
+           "parameters": {name: {"error": float(e), "std": float(sd)} for name, e, sd in zip(NAMES, err, std)},
            "held_out": {"nominal": before.summary(), "calibrated": after.summary(),
                         "forces_within_2pct_plus_1N": bool(after.force_within(0.02, 1.0).all()),
                         "k_within_3pct": bool(np.all(after.k_relative_error <= 0.03))}}

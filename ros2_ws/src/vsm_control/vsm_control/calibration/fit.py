@@ -11,7 +11,12 @@ spring rates) at pass 1's result and fits again from it.
 Uncertainty: the posterior covariance of the linearised problem, C = (J^T J)^-1 in z (J of all
 whitened residuals including the prior rows), std_k = std_prior_k sqrt(C_kk); the data's share of a
 parameter, 1 - C_kk (1: the data alone determine it, 0: the prior does), decides whether it is
-reported as identified (vsm_control.calibration.identifiability).
+reported as identified (vsm_control.calibration.identifiability). When the fitted data scatter more
+than the sensors' noise says (whitened rms s > 1: what the noise model lacks, e.g. feedback of two
+SYNCs paired in one sample), the reported covariance takes the data at that scatter,
+(J_d^T J_d / s^2 + I)^-1 (the Birge ratio, as curve_fit's absolute_sigma=False): the std says what
+the data support, not what ideal sensors would. Identifiability stays at the sensors' noise (what
+the experiment can separate).
 """
 from __future__ import annotations
 
@@ -146,9 +151,12 @@ def fit(samples: Samples, tare: TareResult, nominal: VSMParams, settings: Calibr
         nfev += n
     theta = theta_of(z)
     cov_z = np.linalg.inv(jac.T @ jac + np.eye(z.size))
-    cov = cov_z * np.outer(std, std)
     ident = analyse(jac, cov_z, settings.fit.identified_fraction)
     after = residual_stats(model, theta)
+    scatter = max(1.0, after.whitened_rms)
+    if scatter > 1.0:
+        cov_z = np.linalg.inv(jac.T @ jac / scatter ** 2 + np.eye(z.size))
+    cov = cov_z * np.outer(std, std)
     return FitResult(theta=theta, std=np.sqrt(np.diag(cov)), covariance=cov, prior=prior, identifiability=ident,
                      before=before, after=after, n_samples=model.n, n_residuals=int(jac.shape[0]), evaluations=nfev,
                      seconds=time.perf_counter() - t0, model=model)
