@@ -10,6 +10,7 @@ imports vsm_bringup. The ROS-free layers (vsm_control.model, .canbus, .config, .
 from __future__ import annotations
 
 import ast
+import gc
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -36,7 +37,14 @@ NO_ROSDEP_KEY = {"can_remote": "python-can-remote"}
 
 
 def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(), filename=str(path))
+    # GC off while parsing: a finalizer that runs inside the AST conversion (an earlier test's
+    # python-can-remote bus, collected here) breaks CPython 3.11.7's recursion bookkeeping
+    # ("SystemError: AST constructor recursion depth mismatch", python/cpython#106905).
+    gc.disable()
+    try:
+        tree = ast.parse(path.read_text(), filename=str(path))
+    finally:
+        gc.enable()
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):

@@ -1,5 +1,5 @@
 """Limits that are never crossed, checked against the simulated rig's own truth (vsm_sim/true_state):
-the `vsm_sim rig` process (dynamic model, sensor noise) and the driver on the remote bridge at 5 ms,
+the `vsm_sim rig` process (dynamic model, sensor noise) and the driver on the remote bridge at 10 ms,
 each its own process over DDS; this test node commands the driver directly (ActuatorCommand,
 LoadCommand), standing in for the controller, which is not started.
 
@@ -11,8 +11,8 @@ LoadCommand), standing in for the controller, which is not started.
             leg positions at the stroke ends): what would overload the VSM or leave the work range
             is refused, the rest applied; the true forces and the pose stay inside;
   re-enable after deactivate/activate, with the old far target still being commanded: the spindles move
-            <= 0.5 mm over the first second after the drives are enabled again, the load unit is
-            reported in position hold.
+            <= 0.5 mm over the slow start after the drives are enabled again (its first 0.75 s as
+            this test sees it), the load unit is reported in position hold.
 Tolerances: the limits themselves (no slack: the soft limits leave 10 %).
 """
 import math
@@ -30,7 +30,8 @@ from vsm_interfaces.msg import LoadCommand, RigState
 pytestmark = pytest.mark.integration
 
 FAULT_TIMEOUT = 10.0     # [s]
-NO_JUMP = 5e-4           # [m] over the first second after re-enable
+NO_JUMP = 5e-4           # [m] over the slow start after re-enable (0.4 mm/s x 1 s; a jump is 0.5 mm a cycle)
+SLOW_START_MARGIN = 0.25  # [s] of the slow start not watched (the enable is seen late: RigState, truth)
 LEG_MOVE_TIME = 4.0      # [s] a full stroke (120 mm) takes 2.4 s at 0.05 m/s
 SETTLE_TIME = 3.0        # [s]
 
@@ -129,7 +130,7 @@ def test_load_unit_extremes_keep_the_vsm_and_the_pose_inside(rig, neutral, limit
 def test_re_enable_after_deactivate_does_not_jump_and_holds_the_load_unit(rig, neutral, limits):
     """deactivate (quick stop, brakes) while a far target is commanded, then activate with the same
     target still coming, as a controller's would: the drives start at their actual positions and
-    the slow start keeps the first second's motion within 0.5 mm."""
+    the slow start keeps the motion within 0.5 mm while it lasts."""
     home = neutral
     far = home + np.array([0.005, -0.005, 0.005])
     sent = [0]
@@ -149,11 +150,15 @@ def test_re_enable_after_deactivate_does_not_jump_and_holds_the_load_unit(rig, n
     start = np.array(rig.watch.last.actuator_positions)
     moved = 0.0
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 1.0:            # the old far target keeps coming, as a controller's would
+    # The window ends SLOW_START_MARGIN before the slow start does: this test sees the enable later
+    # than the driver made it (RigState and the truth arrive after their cycle), so a window of the
+    # full start_time would take in the first cycles at full speed after it.
+    window = limits.soft.start_time - SLOW_START_MARGIN
+    while time.monotonic() - t0 < window:         # the old far target keeps coming, as a controller's would
         command()
         rig.spin(0.01)
         moved = max(moved, float(np.max(np.abs(np.array(rig.watch.last.actuator_positions) - start))))
-    print(f"largest spindle motion in the first 1 s after re-enable: {moved * 1e3:.3f} mm")
+    print(f"largest spindle motion in the first {window:g} s after re-enable: {moved * 1e3:.3f} mm")
     assert moved <= NO_JUMP
     # then the command is followed again (toward `far`, as far as the soft limits let it go)
     gap = float(np.linalg.norm(start - far))

@@ -4,7 +4,7 @@
                   dynamic rig model behind simulated CANopen devices, hosting a python-can-remote
                   websocket bridge on loopback; its ROS side only injects faults.
   driver process  `vsm_control driver` with interface=remote on that bridge (the same code path as
-                  socketcan on the rig: only the interface differs), at a 5 ms cycle
+                  socketcan on the rig: only the interface differs), at a 10 ms cycle
                   (vsm_bringup.system.BRIDGE_CYCLE_PERIOD).
   controller      `vsm_control controller`.
 The test process is a fourth ROS participant: it publishes setpoints and load commands, watches

@@ -165,6 +165,23 @@ def start_processes(processes, timeout: float) -> None:
                        "the rig process ready")
 
 
+def stop_system(lifecycle, active: bool, processes, node, say: Callable[[str], None]) -> None:
+    """The end of a tool's session, whatever happened: the driver deactivated when it was active
+    (drives quick-stopped and disabled), the processes stopped in reverse order, the tool's node
+    destroyed and rclpy shut down (always: a later rclpy.init() in the same process must work)."""
+    try:
+        if active:
+            lifecycle.transition("deactivate")
+    except (TimeoutError, RuntimeError) as exc:
+        say(f"deactivate: {exc}")
+    try:
+        for proc in reversed(processes):
+            proc.stop()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 class NodeSpinner:
     """`spinner(timeout)` runs one node's ready callbacks with an executor of its own. Why not
     rclpy.spin_once(node): that adds and removes the node on the global executor at every call,

@@ -47,7 +47,7 @@ from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 from vsm_interfaces.srv import CommandAuthority, SetFixture, Tare
 
 from ..system import (LifecycleClient, NodeSpinner, driver_process, free_port, remote_rig_driver_process,
-                      rig_process, start_processes, wait_until)
+                      rig_process, start_processes, stop_system, wait_until)
 from .tool import MissingService
 
 COMMAND_PERIOD = 0.02      # [s] ActuatorCommand re-send period (driver watchdog 0.1 s)
@@ -331,14 +331,4 @@ def ros_session(args, settings, nominal, logs: Path, say, require_services: bool
                    lambda: node.spin(0.02), "the rig enabled")
         yield RosExecutor(node, simulated, say)
     finally:
-        try:
-            if active:
-                lifecycle.transition("deactivate")
-        except (TimeoutError, RuntimeError) as exc:
-            say(f"deactivate: {exc}")
-        try:
-            for proc in reversed(processes):
-                proc.stop()
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+        stop_system(lifecycle, active, processes, node, say)

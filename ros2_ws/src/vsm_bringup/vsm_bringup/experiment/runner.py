@@ -34,7 +34,7 @@ from vsm_interfaces.msg import ActuatorCommand, LoadCommand, RigState
 from vsm_interfaces.srv import CommandAuthority
 
 from ..system import (LifecycleClient, NodeSpinner, free_port, remote_rig_driver_process, rig_process,
-                      rig_with_driver_process, start_processes, wait_until)
+                      rig_with_driver_process, start_processes, stop_system, wait_until)
 from .holds import ExperimentFailed, Hold, StartupFailed
 from .plan import GridPoint
 
@@ -293,16 +293,9 @@ def rig_session(args, params_path: Path | None, logs: Path, say, settings, param
     finally:
         try:
             runner.load((0.0, 0.0))
-            if active:
-                lifecycle.transition("deactivate")
         except (TimeoutError, RuntimeError) as exc:
-            say(f"deactivate: {exc}")
-        try:
-            for proc in reversed(processes):
-                proc.stop()
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+            say(f"load unit to zero: {exc}")
+        stop_system(lifecycle, active, processes, node, say)
 
 
 def _logged(log: Path, marker: str) -> str:
