@@ -33,6 +33,11 @@ feedback:
   plausibility_force_tolerance: 10.0   # [N] floor: noise (0.5 N), quantisation and sampling skew of the readings
   plausibility_relative_tolerance: 0.05  # [-] of |F_model|: residual gain, spring-law and geometry errors
   plausibility_cycles: 10              # consecutive cycles beyond the band before the fault
+  # Without fresh feedback the soft limits cannot predict a step (they start from the measurement,
+  # and one the rig has left says nothing about the next): after this many consecutive SYNCs with a
+  # cyclic TPDO missing the setpoints are held until every TPDO arrives again (the fault comes after
+  # can_bus.yaml feedback_missed_cycles). 2: a single late TPDO on a loaded bus does not stop motion.
+  hold_missed_cycles: 2
 
 enable:
   timeout: 2.0                  # [s] activate/recover: all drives must reach OPERATION ENABLED in this time

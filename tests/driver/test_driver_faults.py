@@ -222,3 +222,27 @@ def test_node_reboot_requires_reconfiguration():
         h.wait_until(lambda: h.bus.vsm_drives[2].heartbeat.boot_ups > 0, what="boot-up seen")
         with pytest.raises(DriverFault, match="vsm_leg_3 rebooted since configure"):
             h.cycle.recover()
+
+
+def test_setpoints_are_held_while_the_feedback_is_missing_and_follow_again_after():
+    """The measuring module's TPDO lost (the driver's soft limits would predict from a measurement
+    the rig has left): after feedback.hold_missed_cycles incomplete SYNCs the VSM setpoints stop
+    where they are, the drives hold, and the driver says why; with the feedback back the command
+    is followed again (before the feedback-loss fault)."""
+    with rig_and_driver() as h:
+        start = h.model.actuator_positions.copy()
+        target = start + np.array([0.004, -0.004, 0.004])
+        h.cycle.command_actuators(target)
+        h.wait_until(lambda: np.max(np.abs(h.model.actuator_positions - start)) > 2e-4, what="motion")
+        handle = h.faults.drop_frames(cob=h.bus.module.tpdo_layouts[1].cob_id)
+        h.wait_until(lambda: any("setpoints held" in w for w in h.cycle.snapshot().warnings), what="the hold")
+        held = [d.target for d in h.cycle.snapshot().drives[:3]]
+        h.wait_cycles(20)                                  # < feedback_missed_cycles (50 in the harness)
+        h.cycle.command_actuators(target)                  # the command keeps coming
+        snap = h.cycle.snapshot()
+        assert snap.state == "RUNNING" and snap.holding
+        assert [d.target for d in snap.drives[:3]] == held
+        h.faults.clear(handle)
+        h.cycle.command_actuators(target)
+        h.wait_until(lambda: np.max(np.abs(h.model.actuator_positions - target)) < 1e-5, what="target reached")
+        assert not any("setpoints held" in w for w in h.cycle.snapshot().warnings)

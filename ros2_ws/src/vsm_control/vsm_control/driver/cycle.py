@@ -110,6 +110,7 @@ class DriverCycle(CommissioningSteps):
         self._complete_window: deque = deque(maxlen=self.cfg.complete_window)
         self._grace_until = -math.inf
         self.incomplete_cycles = 0
+        self._feedback_gap = 0            # consecutive SYNCs with a cyclic TPDO missing
         #: raw timing samples for the benchmark, appended only while attached (record_timing)
         self.timing: TimingSamples | None = None
         #: the cycle thread's CPU time per cycle over the last complete_window cycles (/diagnostics);
@@ -537,6 +538,7 @@ class DriverCycle(CommissioningSteps):
             self._complete_window.append(complete)
             if not complete:
                 self.incomplete_cycles += 1
+        self._feedback_gap = 0 if complete else self._feedback_gap + 1
         self._read_feedback(dt)
         inactive_problem = ""
         if self._state in SUPERVISED:
@@ -606,7 +608,12 @@ class DriverCycle(CommissioningSteps):
     def _advance_state(self, now: float) -> None:
         state = self._state
         warnings: list[str] = []
-        if state == S.RUNNING:
+        if state == S.RUNNING and self._feedback_gap >= self.limits.feedback_hold_cycles:
+            # No fresh measurement for the soft limits to predict from: hold until it flows again.
+            self.holding = True
+            warnings.append(f"feedback missing for {self._feedback_gap} cycles: setpoints held")
+            self._step_drives(lambda c: cia402.OPERATION_ENABLED)
+        elif state == S.RUNNING:
             old_vsm, old_load = [c.setpoint for c in self._vsm], [c.setpoint for c in self._load]
             self.holding = ramp_vsm(self._vsm, self._goal, self._goal_velocity, now - self._goal_time,
                                     self.limits, self.period, warnings)

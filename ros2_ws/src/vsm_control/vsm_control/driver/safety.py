@@ -77,6 +77,7 @@ class SafetyLimits:
     plausibility_tolerance: float       # [N] floor of the cross-check band (driver.plausibility)
     plausibility_cycles: int
     plausibility_relative_tolerance: float   # [-] of the model force
+    feedback_hold_cycles: int           # consecutive incomplete SYNCs after which the setpoints are held
     # commands and timing
     watchdog_timeout: float             # [s]
     max_command_age: float              # [s]
@@ -135,6 +136,7 @@ def load_safety_limits(driver_config: str | Path | None = None,
         pose_margin=section_number(fb, "pose_margin", "feedback", nonneg=True),
         plausibility_tolerance=section_number(fb, "plausibility_force_tolerance", "feedback", positive=True),
         plausibility_cycles=section_integer(fb, "plausibility_cycles", "feedback", lo=1),
+        feedback_hold_cycles=section_integer(fb, "hold_missed_cycles", "feedback", lo=1),
         plausibility_relative_tolerance=section_number(fb, "plausibility_relative_tolerance", "feedback",
                                                        nonneg=True),
         watchdog_timeout=section_number(cmd, "watchdog_timeout", "command", positive=True),
