@@ -262,8 +262,8 @@ def test_drive_with_power_on_faults_when_the_sync_stops(bench):
 
 def test_a_backlog_of_syncs_is_dropped_and_the_model_catches_up_without_losing_time(bench):
     """The rig's clock is the SYNC: one period (0x1006) of model time per SYNC, however late the
-    host delivers it. A starved receive thread (the SimRig lock held here for 10 periods while 6
-    SYNCs queue up): the queued SYNCs waited more than STALE_SYNC_PERIODS, so they get no TPDOs (a
+    host delivers it. A starved receive thread (the SimRig lock held here beyond stale_sync_age
+    while 6 SYNCs queue up): the queued SYNCs waited longer than that, so they get no TPDOs (a
     device answers at once or never) and the backlog is gone at once; the next SYNC is answered, and
     the model advances over all 7 periods in one step (no simulated time lost)."""
     bench.start()
@@ -283,7 +283,7 @@ def test_a_backlog_of_syncs_is_dropped_and_the_model_catches_up_without_losing_t
         time_before = bench.model.time
         for _ in range(6):
             bench.sync()
-        time.sleep(10 * period)
+        time.sleep(bench.rig.stale_sync_age(period) + 10 * period)
     deadline = time.monotonic() + WAIT
     while bench.rig.sync_count < count_before + 6 and time.monotonic() < deadline:
         time.sleep(period)

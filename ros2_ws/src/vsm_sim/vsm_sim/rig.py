@@ -32,7 +32,6 @@ from vsm_control.canbus.config import load_bus_config
 from vsm_control.config import ConfigError
 
 from .devices import SimRig
-from .devices.sim_rig import STALE_SYNC_PERIODS
 from .truth import Truth, ideal_truth, load_truth
 
 SERVED_CHANNEL = "vsm_rig_remote"
@@ -134,7 +133,7 @@ def main(argv=None) -> int:
         while not stop.wait(STATUS_PERIOD):
             if rig.syncs_dropped > dropped:     # the host starved this process: say so in its log
                 print(f"vsm_sim rig: {rig.syncs_dropped - dropped} SYNC(s) in the last {STATUS_PERIOD:.0f} s "
-                      f"waited > {STALE_SYNC_PERIODS:.0f} periods and were not answered "
+                      f"waited > {rig.stale_sync_age(rig.sync_period()) * 1e3:.0f} ms and were not answered "
                       f"({rig.syncs_dropped} of {rig.sync_count} in all)", flush=True)
                 dropped = rig.syncs_dropped
     finally:

@@ -12,7 +12,8 @@ SYNC step (in the bus's receive thread), for SYNC n:
      shake a 15 Hz position loop faster than the setpoint moves. A SYNC that waited in the receive
      queue for more than a period (the host starved the process) is answered without a model
      step: the queued SYNCs get their TPDOs first, and the model catches up over all of them in one
-     step (at most max_step). One that waited more than STALE_SYNC_PERIODS is not answered at all
+     step (at most max_step). One that waited longer than stale_sync_age() (STALE_SYNC_PERIODS,
+     at least STALE_SYNC_MIN_AGE) is not answered at all
      (a device answers at once or never), but its period is simulated: a starved simulator loses
      feedback cycles, which the driver counts, instead of building a backlog whose feedback
      arrives seconds late, and loses no time.
@@ -56,8 +57,11 @@ EMCY_SYNC_LOSS = 0x8700             # CiA 301 EMCY "monitoring: sync controller"
 # [s] the longest model step: a longer backlog is not simulated. The RK4 sub-steps keep any step up
 # to it accurate, so a catch-up after a starved period loses no time.
 MAX_CATCH_UP_STEP = 0.1
-# A SYNC that waited longer than this many periods in the receive queue is dropped (STALE).
+# A SYNC that waited longer than this many periods in the receive queue, and at least
+# STALE_SYNC_MIN_AGE, is dropped: a backlog, not the scheduling latency of a loaded host (at 2 ms
+# three periods are 6 ms, which a busy machine's scheduler exceeds now and then).
 STALE_SYNC_PERIODS = 3.0
+STALE_SYNC_MIN_AGE = 0.2     # [s]
 MAX_RAMP_STEPS = 50     # interpolation steps of one model step at most (a longer catch-up: coarser)
 MAX_QUEUE_LAG = 60.0   # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
 
@@ -100,7 +104,7 @@ class SimRig:
         self._last_sync: float | None = None
         self._unsimulated_syncs = 0              # SYNCs received since the last model step
         self.model_steps_deferred = 0            # SYNCs answered without a model step (catching up)
-        self.syncs_dropped = 0                   # SYNCs not answered: they waited > STALE_SYNC_PERIODS
+        self.syncs_dropped = 0                   # SYNCs not answered: they waited > stale_sync_age()
         self.sync_count = 0
         self.model_step_s = 0.0           # duration of the last model step (diagnostics)
         self.started = False
@@ -180,7 +184,7 @@ class SimRig:
             self.sync_count += 1
             self._last_sync = now
             self._unsimulated_syncs += 1
-            if comparable and queued > STALE_SYNC_PERIODS * period:
+            if comparable and queued > self.stale_sync_age(period):
                 # A backlog (the host starved this process): a device answers a SYNC at once or
                 # never, so this one gets no TPDOs; its period is simulated at the next SYNC on time.
                 self.syncs_dropped += 1
@@ -212,6 +216,11 @@ class SimRig:
                 self.last_model_error = f"{type(exc).__name__}: {exc}"
                 logger.error("rig model: %s", self.last_model_error)
             self.model_step_s = time.perf_counter() - t0
+
+    @staticmethod
+    def stale_sync_age(period: float) -> float:
+        """[s] the receive-queue wait beyond which a SYNC is dropped (see STALE_SYNC_PERIODS)."""
+        return max(STALE_SYNC_PERIODS * period, STALE_SYNC_MIN_AGE)
 
     def sync_period(self) -> float:
         """The SYNC period the master runs [s]: the drives' communication cycle period 0x1006, which
