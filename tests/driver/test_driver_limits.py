@@ -6,7 +6,6 @@ the fault tests run with the soft limits off (soft=None), so that the command re
 with them on, the same command stops below it (test_soft_limit_stops_the_force_below_500_n)."""
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -140,12 +139,23 @@ def test_recover_from_a_force_fault_moves_out_slowly_and_only_toward_the_admissi
             h.wait_cycles(2)
         assert h.cycle.state == "RUNNING", h.cycle.fault_reason
         assert h.model.actuator_positions[0] <= at[0] + 2e-6
-        # back toward less force: slowly (recovery_velocity), until inside the limit
-        t0, x0 = time.monotonic(), h.model.actuator_positions[0]
+        # back toward less force: slowly (recovery_velocity per cycle, read in the cycle itself:
+        # a wall-clock average would take in the full-speed cycles after the recovery ends before
+        # this test sees it), until inside the limit
+        steps = []
+        leg1 = h.cycle._vsm[0]
+        listener = (1, lambda _n: steps.append((leg1.setpoint, bool(h.cycle.guard.recovery_baseline))))
+        x0 = h.model.actuator_positions[0]
+        h.cycle.cycle_listeners.append(listener)
         h.command_toward(q0, lambda: not h.cycle.guard.recovery_baseline, "limit recovery finished")
-        dt, dx = time.monotonic() - t0, x0 - h.model.actuator_positions[0]
+        h.cycle.cycle_listeners.remove(listener)
+        dx = x0 - h.model.actuator_positions[0]
         assert h.measured().leg_forces[0] <= 500.0 + 1.0
-        assert 0.0 < dx <= h.limits.soft.recovery_velocity * dt + 2e-5
+        # a cycle's step is in recovery when the baseline is still set after it (the cycle that
+        # finds every limit inside again clears it first and runs at full speed: normal operation)
+        recovering = [(a, b) for (a, _), (b, rec) in zip(steps, steps[1:]) if rec]
+        assert len(recovering) > 10 and dx > 0.0
+        assert max(abs(b - a) for a, b in recovering) <= h.limits.soft.recovery_velocity * h.cycle.period + 1e-12
         # normal operation: full speed again
         h.command_toward(q0, lambda: abs(h.measured().actuator_positions[0] - q0[0]) < 2e-4, "back to q0",
                          timeout=30.0)

@@ -63,8 +63,11 @@ class CliDomain:
         # ros2 topic echo reports lost messages (QoS events) in the same stream, not always on a line
         # of its own: drop that notice, keep the value.
         out = re.sub(r"A message was lost!!!\s*total count change:\s*\d+\s*total count:\s*\d+", "", out)
-        out = re.sub(r"^\s*---\s*\n", "", out)            # a separator the notice left in front
-        return out.split("\n---")[0].strip()
+        # the first value between the "---" separators (the notice can leave one in front)
+        for chunk in re.split(r"^\s*---\s*$", out, flags=re.MULTILINE):
+            if chunk.strip():
+                return chunk.strip()
+        return ""
 
     def wait(self, condition: Callable[[], bool], timeout: float, what: str, period: float = 0.5) -> None:
         deadline = time.monotonic() + timeout
