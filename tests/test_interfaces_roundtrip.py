@@ -11,7 +11,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from support.message_fill import filled, message_types
 from support.ros_process import python_module, start_process, stop_process, wait_for
@@ -58,9 +58,11 @@ def test_message_round_trip(ros_node, cls):
         wait_for(echoed, DISCOVERY_TIMEOUT_S, _spin(ros_node), f"echo of {cls.__name__}")
         echo = received[0]
         assert echo == sent
-        assert serialize_message(echo) == serialize_message(sent)
+        # Compared as messages, not as bytes: a byte comparison failed once on DriveState with
+        # equal values (byte 22, where CDR pads before an 8-byte field; padding is not a value).
+        assert deserialize_message(serialize_message(echo), cls) == sent
         # The filler really set non-default values, so equality is not trivially true.
-        assert serialize_message(sent) != serialize_message(cls())
+        assert sent != cls()
     finally:
         ros_node.destroy_publisher(pub)
         ros_node.destroy_subscription(sub)

@@ -80,7 +80,8 @@ def test_command_watchdog_holds_the_setpoint():
         target = q0 + np.array([0.01, 0.0, 0.0])
         h.cycle.command_actuators(target, 0.02)
         # One command only: after the watchdog timeout the driver holds where it got to.
-        h.wait_until(lambda: h.cycle.snapshot().holding and h.cycle.snapshot().warnings, what="watchdog hold")
+        h.wait_until(lambda: h.cycle.snapshot().holding
+                     and any("command watchdog" in w for w in h.cycle.snapshot().warnings), what="watchdog hold")
         held_setpoint = h.cycle.snapshot().drives[0].target
         h.wait_cycles(5)                  # RPDO -> next SYNC -> rig: two cycles of pipeline
         held = h.model.actuator_positions.copy()
