@@ -9,7 +9,10 @@ vsm_drives:
 
 load_drives:
   velocity_limit: 0.05          # [m/s] leg-length setpoint rate (MODE_LEG_POSITION)
-  force_rate_limit: 2000.0      # [N/s] leg-force setpoint rate (MODE_LEG_FORCE / MODE_TORQUE)
+  # [N/s] leg-force setpoint rate (MODE_LEG_FORCE / MODE_TORQUE). The free ankle is lightly damped:
+  # ramped at 2000 N/s to 150/-150 N its legs peaked 35 % above the static equilibrium the soft
+  # limits check (200 vs 148 N, vsm_sim DynamicRig), at 250 N/s 4 % (tests/test_free_ankle_overshoot.py).
+  force_rate_limit: 250.0
   position_margin: 0.002        # [m]
 
 command:

@@ -44,6 +44,8 @@ CLAIM_TIMEOUT = 1.0      # [s] for a command-authority claim during the fuzz
 POSE_TOL = 3e-3           # [rad] as tests/test_rig_integration.py
 TRACK_TIMEOUT = 40.0      # [s]
 HEAL_PERIOD = 5.0         # [s] faults cleared and recover asked for (Fuzzer.heal)
+FREE_TIMEOUT = 30.0       # [s] for the driver to admit the free ankle after the fuzz
+FREE_FORCE_TOL = 5.0      # [N] load-unit leg forces of "zero torque applied" (their sensor noise is 0.5 N)
 CALL_PATIENCE = 5.0       # [s] an unanswered call to a service after which the next one is sent anyway
 SHUTDOWNS = {5, 6, 7}     # lifecycle_msgs/Transition *_SHUTDOWN: the node is finalized on purpose
 FAULT_NAMES = ["stick_sensor", "noisy_sensor", "drive_fault", "heartbeat_loss", "silence_node", "error_frames",
@@ -234,7 +236,7 @@ def _processes_alive(rig) -> list[str]:
 
 
 def _bring_back(rig) -> None:
-    """Faults cleared, the driver out of tare and active, recovered, the ankle free (zero load torque)."""
+    """Faults cleared, the driver out of tare and active, recovered."""
     rig.inject("clear")
     tare_state = rig.create_client(SetBool, topics.TARE_STATE)
     deadline = time.monotonic() + 60.0
@@ -254,7 +256,24 @@ def _bring_back(rig) -> None:
             print(f"bringing the rig back: {exc}")
             rig.inject("clear")
     assert rig.rig_state.enabled, f"the rig did not come back: {rig.rig_state.fault_reason}"
-    rig.send_load_torque((0.0, 0.0))
+
+
+def _free_the_ankle(rig) -> None:
+    """Zero load torque (the ankle free). The driver refuses it while the free equilibrium of the
+    actuators the fuzz left lies beyond the work range (soft_limits.check_load_force): the load unit
+    holds the pose meanwhile, and the valid setpoint sent before moves the actuators until the free
+    equilibrium is admissible. Asked again until the load unit applies zero force."""
+    deadline = time.monotonic() + FREE_TIMEOUT
+    while True:
+        rig.send_load_torque((0.0, 0.0))
+        rig.spin(0.3)
+        rs = rig.rig_state
+        if rs.load_unit_mode == RigState.LOAD_UNIT_LEG_FORCE and \
+                np.max(np.abs(rs.load_unit_forces)) < FREE_FORCE_TOL:
+            return
+        assert time.monotonic() < deadline, (
+            f"the driver did not admit the free ankle in {FREE_TIMEOUT:g} s: load mode {rs.load_unit_mode}, "
+            f"forces {np.round(rs.load_unit_forces, 1).tolist()} N, pose {[round(rs.pitch, 4), round(rs.roll, 4)]}")
 
 
 def test_fuzz_every_command_topic_and_service(tmp_path):
@@ -301,6 +320,7 @@ def test_fuzz_every_command_topic_and_service(tmp_path):
         try:
             _bring_back(rig)
             rig.send_setpoint_acknowledged(0.05, 0.02, timeout=20.0)
+            _free_the_ankle(rig)
             rig.wait_pose((0.05, 0.02), POSE_TOL, TRACK_TIMEOUT)
             print(f"tracked (0.05, 0.02) rad after the fuzz: pose {rig.pose().round(4).tolist()}")
         except (AssertionError, TimeoutError, RuntimeError) as exc:

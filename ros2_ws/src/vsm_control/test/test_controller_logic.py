@@ -12,7 +12,7 @@ import pytest
 
 from vsm_control.controller.logic import (
     MODE_COMPLIANT, MODE_HOLD_POSE, STATUS_INVALID_SETPOINT, STATUS_NO_RIG_STATE, STATUS_OK, STATUS_RIG_FAULT,
-    STATUS_UNREACHABLE, ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
+    STATUS_SOLVER_FAILED, STATUS_UNREACHABLE, ControllerConfig, RigMeasurement, Setpoint, StiffnessController,
 )
 from vsm_control.model import quasistatic
 from vsm_control.model.params import load_params
@@ -161,3 +161,36 @@ def test_fault_then_recovery_restarts_from_the_measured_positions(params):
     result = ctrl.step(0.31)
     assert result.status == STATUS_OK
     assert np.linalg.norm(result.command - moved) <= 0.01 * 0.1 * (1 + 1e-9)  # speed * dt
+
+
+def test_a_load_the_model_cannot_evaluate_is_a_clear_error(params):
+    """A torque of 1e308 Nm overflows the weighted fit's objective (NaN everywhere): the solver says
+    so (ArithmeticError), it does not fail on an empty sequence; the controller rejects the setpoint."""
+    with pytest.raises(ArithmeticError, match="finite objective"):
+        quasistatic.solve_inverse(params, (0.2, 0.1), (1e308, 0.0), objective="weighted_fit",
+                                  pitch_stiffness=500.0, roll_stiffness=500.0)
+    ctrl = StiffnessController(params, ControllerConfig())
+    status, reason = ctrl.set_setpoint(Setpoint(0.2, 0.1, pitch_stiffness=500.0, roll_stiffness=500.0,
+                                                feedforward_torque=(1e308, 0.0)))
+    assert status == STATUS_INVALID_SETPOINT and "finite objective" in reason and ctrl.setpoint is None
+
+
+def test_a_solver_error_during_a_step_holds_the_last_command(params):
+    """The 2026-12 fuzz ended the controller process: a solve at a ramp pose raised out of step().
+    Now the step holds the last command and reports STATUS_SOLVER_FAILED; the next good solve goes on.
+    (The error is injected by replacing the solve: which inputs overflow depends on the solver.)"""
+    ctrl = StiffnessController(params, ControllerConfig())
+    q0 = neutral_q_a(params)
+    assert ctrl.set_setpoint(Setpoint(0.05, 0.02, pitch_stiffness=600.0))[0] == STATUS_OK
+    fwd, result = run_loop(params, ctrl, q0, (0.0, 0.0), 50)
+    last = result.command.copy()
+    solve = ctrl.solve
+
+    def broken(*args, **kwargs):
+        raise ArithmeticError("injected overflow")
+    ctrl.solve = broken
+    failed = ctrl.step(50 * DT + DT)                # the rig state of run_loop is fresh
+    assert failed.status == STATUS_SOLVER_FAILED and "injected overflow" in failed.status_text
+    np.testing.assert_array_equal(failed.command, last)
+    ctrl.solve = solve
+    assert ctrl.step(50 * DT + 2 * DT).status == STATUS_OK

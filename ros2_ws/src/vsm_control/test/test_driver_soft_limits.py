@@ -255,8 +255,119 @@ def test_slow_zone_cuts_steps_that_raise_a_force_beyond_slow_fraction(limits, so
     assert soft.force_slow == pytest.approx(0.75 * 500.0)
     q, f = _state(limits, [400.0, 100.0, 100.0])                    # leg 1 inside the slow zone
     slow = 4e-6                                                      # 1 mm/s x 4 ms
-    up = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q + [2e-4, 2e-4, 0], False, [], slow)
+    # the pose held (load unit in position): leg 2's step leaves leg 1's force where it is
+    up = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q + [2e-4, 2e-4, 0], True, [], slow)
     assert up[0] == pytest.approx(q[0] + slow, abs=1e-12)           # toward more force: slow
     assert up[1] == pytest.approx(q[1] + 2e-4)                       # leg 2 at 100 N: full step
+    # free ankle: leg 2's step turns the ankle and loads leg 1 (in the slow zone): slow too
+    gains = soft.free_ankle_gains(POSE0, q, np.zeros(2))
+    assert gains.df_dq[0, 1] * 2e-4 > 0.0
+    up = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q + [0, 2e-4, 0], False, [], slow)
+    assert up[1] == pytest.approx(q[1] + slow, abs=1e-12)
     down = soft.step_vsm(POSE0, q, f, np.zeros(2), q, q - [2e-4, 0, 0], False, [], slow)
     assert down[0] == pytest.approx(q[0] - 2e-4)                     # away from the limit: full step
+
+
+# ---- the free ankle under a load-unit force: every leg's force, per VSM step and per load step ----
+F_LU = np.array([150.0, -100.0])        # [N] load-unit leg forces of the loaded free-ankle tests
+
+
+def _loaded_equilibrium(limits, q_a, f_lu, x0=POSE0):
+    """Pose [rad] and VSM leg forces [N] of the free ankle with the load unit applying leg forces f_lu
+    [N]: J†(x)ᵀ F + J_lu(x)ᵀ f_lu = 0, by a fixed point over the pose-dependent load torque."""
+    x = np.asarray(x0, dtype=float)
+    for _ in range(60):
+        _, jlu, _ = kinematics.leg_geometry_scalar(limits.params.load_unit, x[0], x[1], second_order=False)
+        torque = -(np.array(jlu).T @ np.asarray(f_lu, dtype=float))
+        x_new = np.asarray(solve_forward(limits.params, q_a, external_torque=torque, x0=x, tol=1e-12).pose)
+        done = np.max(np.abs(x_new - x)) < 1e-13
+        x = x_new
+        if done:
+            break
+    lengths = kinematics.leg_lengths(limits.params, x)
+    forces = np.array([law.force(length - q) for law, length, q in zip(limits.params.laws, lengths, q_a)])
+    return x, forces
+
+
+@pytest.fixture(scope="module")
+def loaded(limits):
+    q, _ = _state(limits, [120.0, -60.0, 200.0])
+    x, f = _loaded_equilibrium(limits, q, F_LU)
+    return q, x, f
+
+
+def test_free_ankle_gains_match_the_loaded_equilibrium(limits, soft, loaded):
+    """dx/dq_a, dF/dq_a, dx/df_lu, dF/df_lu against central differences of the loaded equilibrium."""
+    q, x, f = loaded
+    gains = soft.free_ankle_gains(x, q, F_LU)
+    h, hf = 1e-6, 1e-2                                  # [m], [N]
+    for i in range(3):
+        dq = np.zeros(3)
+        dq[i] = h
+        (xp, fp), (xm, fm) = _loaded_equilibrium(limits, q + dq, F_LU, x), _loaded_equilibrium(limits, q - dq, F_LU, x)
+        np.testing.assert_allclose((xp - xm) / (2 * h), gains.dx_dq[:, i], rtol=1e-4, atol=1e-3)   # rad/m
+        np.testing.assert_allclose((fp - fm) / (2 * h), gains.df_dq[:, i], rtol=1e-4, atol=1.0)    # N/m
+    for j in range(2):
+        df = np.zeros(2)
+        df[j] = hf
+        (xp, fp), (xm, fm) = (_loaded_equilibrium(limits, q, F_LU + df, x),
+                              _loaded_equilibrium(limits, q, F_LU - df, x))
+        np.testing.assert_allclose((xp - xm) / (2 * hf), gains.dx_df[:, j], rtol=1e-4, atol=1e-8)  # rad/N
+        np.testing.assert_allclose((fp - fm) / (2 * hf), gains.df_df[:, j], rtol=1e-4, atol=1e-5)  # N/N
+
+
+def _tight(limits, force: float):
+    """Soft limits whose force limit sits 0.5 N above |force| [N]."""
+    lim = replace(limits, soft=replace(limits.soft, force_fraction=(abs(force) + 0.5) / limits.max_leg_force))
+    return SoftLimits(lim, lim.soft)
+
+
+def test_free_ankle_step_of_one_leg_that_overloads_another_is_refused(limits, soft, loaded):
+    """The 2026-12 fuzz found legs at 520-980 N: a step of one actuator turned the free ankle and
+    loaded another leg, which the step's own-leg check did not see. Now every leg is predicted."""
+    q, x, f = loaded
+    k = int(np.argmax(np.abs(f)))                       # the most loaded leg
+    tight = _tight(limits, f[k])
+    gains = tight.free_ankle_gains(x, q, F_LU)
+    i = max((n for n in range(3) if n != k), key=lambda n: abs(gains.df_dq[k, n]))
+    # a step of leg i worth +2 N on |F_k| (linear), far below the own-leg soft limit
+    step = np.zeros(3)
+    step[i] = 2.0 / (gains.df_dq[k, i] * math.copysign(1.0, f[k]))
+    clamps = []
+    out = tight.step_vsm(x, q, f, F_LU, q, q + step, False, clamps)
+    assert out[i] == q[i], "the step that overloads the other leg was taken"
+    assert clamps[0].what == f"vsm_leg_{k + 1}" and clamps[0].quantity == "force"
+    assert clamps[0].value == pytest.approx(abs(f[k]) + 2.0, abs=0.05)
+    # the physics agrees: the equilibrium after the step has leg k beyond the soft limit
+    _, f_after = _loaded_equilibrium(limits, q + step, F_LU, x)
+    assert abs(f_after[k]) > tight.force_soft + 1.0
+    # with the pose held (load unit in position) leg k does not change: the step is taken
+    assert tight.step_vsm(x, q, f, F_LU, q, q + step, True, [])[i] == pytest.approx(q[i] + step[i])
+    # and the step back unloads leg k: taken in the free ankle as well
+    assert tight.step_vsm(x, q, f, F_LU, q, q - step, False, [])[i] == pytest.approx(q[i] - step[i])
+
+
+def test_load_force_step_that_overloads_a_leg_is_refused(limits, loaded):
+    q, x, f = loaded
+    k = int(np.argmax(np.abs(f)))
+    tight = _tight(limits, f[k])
+    gains = tight.free_ankle_gains(x, q, F_LU)
+    j = int(np.argmax(np.abs(gains.df_df[k])))
+    dfj = 2.0 / (gains.df_df[k, j] * math.copysign(1.0, f[k]))   # +2 N on |F_k|
+    new = F_LU.copy()
+    new[j] += dfj
+    clamps = []
+    out = tight.step_load_force(x, q, f, F_LU, q, F_LU, new, clamps)
+    assert out[j] == F_LU[j] and clamps[0].what == f"vsm_leg_{k + 1}"
+    _, f_after = _loaded_equilibrium(limits, q, new, x)
+    assert abs(f_after[k]) > tight.force_soft + 1.0
+    back = F_LU.copy()
+    back[j] -= dfj
+    assert tight.step_load_force(x, q, f, F_LU, q, F_LU, back, [])[j] == pytest.approx(back[j])
+    # the guard applies it in the cycle: force mode, the load drives' force setpoints
+    guard = LimitGuard(replace(limits, soft=tight.cfg))
+    vsm = [SimpleNamespace(setpoint=float(v)) for v in q]
+    load = [SimpleNamespace(setpoint=0.3, force_setpoint=float(v)) for v in new]
+    m = SimpleNamespace(pose=x, actuator_positions=q, leg_forces=f, load_forces=F_LU, load_positions=[0.3, 0.3])
+    guard.apply(100.0, 0.01, vsm, load, list(q), [0.3, 0.3], m, "force", list(F_LU))
+    assert load[j].force_setpoint == F_LU[j] and guard.clamps

@@ -270,7 +270,14 @@ class StiffnessController:
         hold = sp.mode == MODE_HOLD_POSE
         solve_pose = self.force_loop.solve_pose(self._ramp_pose, target_pose, self.params.limits, hold)
         t0 = time.perf_counter()
-        solution = self.solve(solve_pose, load, sp, warm_start=self._reference())
+        try:
+            solution = self.solve(solve_pose, load, sp, warm_start=self._reference())
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+            # a ramp pose or load the accepted setpoint did not show (validate solves the final pose)
+            return StepResult(self._command, STATUS_SOLVER_FAILED,
+                              f"holding the last command: the inverse solve failed at pose "
+                              f"{np.round(solve_pose, 4).tolist()} rad, load {np.asarray(load).tolist()} Nm: "
+                              f"{type(err).__name__}: {err}", sp, None, np.array(load), time.perf_counter() - t0)
         solve_time = time.perf_counter() - t0
         if not solution.success:
             return StepResult(self._command, _status_of(solution),
@@ -278,7 +285,12 @@ class StiffnessController:
                               sp, solution, np.array(load), solve_time)
         self._warm = solution  # the global solve (its minima seed the next one)
         pose = self._ramp_pose
-        solution = self.branch.follow(solution, dt, lambda s: self.solve_preload(pose, load, s))
+        try:
+            solution = self.branch.follow(solution, dt, lambda s: self.solve_preload(pose, load, s))
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+            return StepResult(self._command, STATUS_SOLVER_FAILED,
+                              f"holding the last command: preload branch step failed: {type(err).__name__}: {err}",
+                              sp, None, np.array(load), solve_time, self.branch.state)
         if not solution.success:
             return StepResult(self._command, _status_of(solution),
                               f"holding the last command: preload branch step: {solution.status}: {solution.reason}",

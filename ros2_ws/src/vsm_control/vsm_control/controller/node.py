@@ -262,7 +262,13 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         self._take_setpoint()
         now = time.monotonic()
-        result = self.logic.step(now)
+        try:
+            result = self.logic.step(now)
+        except Exception as exc:   # noqa: BLE001 - the node outlives a step the logic did not foresee
+            # nothing is sent: the driver's watchdog holds the actuators
+            self.get_logger().error(f"control step failed, no command sent: {type(exc).__name__}: {exc}",
+                                    throttle_duration_sec=1.0)
+            return
         if result.command is None and self.authority.pending is None:
             self._holds_authority(now)            # claim at start, before the first command
         elif result.command is not None and self._holds_authority(now):

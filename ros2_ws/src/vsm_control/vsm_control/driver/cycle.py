@@ -615,11 +615,13 @@ class DriverCycle(CommissioningSteps):
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)
         elif state == S.RUNNING:
             old_vsm, old_load = [c.setpoint for c in self._vsm], [c.setpoint for c in self._load]
+            old_force = [c.force_setpoint for c in self._load]
             self.holding = ramp_vsm(self._vsm, self._goal, self._goal_velocity, now - self._goal_time,
                                     self.limits, self.period, warnings)
             ramp_load(self._load, self._load_target, self.limits, self.period, warnings)
+            switching = any(c.mode_shown != c.mode_wanted for c in self._load)   # bumpless: the measured force
             self.guard.apply(now, self.period, self._vsm, self._load, old_vsm, old_load, self._measurement,
-                             self._load_target.mode)
+                             self._load_target.mode, None if switching else old_force)
             if self.guard.clamps:
                 warnings.append("soft limit: " + self.guard.describe())
             self._step_drives(lambda c: cia402.OPERATION_ENABLED)

@@ -1,9 +1,9 @@
 """The cycle's guard of the setpoints driver.ramps computed: soft limits (driver.soft_limits) and the
 slow start after every enable (activate, recover). Plain Python, called with the cycle's lock held.
 
-  soft limits   each VSM step, and each load-unit leg-position step, is taken only if no predicted
-                quantity grows beyond its soft limit (what was refused: `clamps`, for RigState and
-                /diagnostics);
+  soft limits   each VSM step, each load-unit leg-position step and (free ankle) each load-unit
+                force step is taken only if no predicted quantity grows beyond its soft limit (what
+                was refused: `clamps`, for RigState and /diagnostics);
   limit recovery after a fault on a measured limit (500 N, 10 bar, spring stroke, actuator stroke, work
                 range), recover() is allowed while the value is still beyond it: the driver then
                 moves at recovery_velocity, only in steps the soft limits admit (toward the
@@ -124,9 +124,11 @@ class LimitGuard:
     def end_limit_recovery(self) -> None:
         self.recovery_baseline, self.recovery_reason = {}, ""
 
-    def apply(self, now: float, dt: float, vsm, load, old_vsm, old_load, measurement, load_mode: str) -> None:
+    def apply(self, now: float, dt: float, vsm, load, old_vsm, old_load, measurement, load_mode: str,
+              old_load_force=None) -> None:
         """Correct the setpoints of the DriveCtl lists `vsm`, `load` (just stepped by driver.ramps
-        from `old_vsm`, `old_load`) in place."""
+        from `old_vsm`, `old_load` [m] and, in force mode, the force setpoints `old_load_force` [N])
+        in place."""
         clamps: list[Clamp] = []
         soft = self.soft
         if soft is None or measurement is None:
@@ -152,6 +154,12 @@ class LimitGuard:
                                           clamps)
             for c, v in zip(load, out):
                 c.setpoint = v
+        if load and load_mode == "force" and old_load_force is not None:
+            new_f = [c.force_setpoint for c in load]
+            out = soft.step_load_force(m.pose, m.actuator_positions, m.leg_forces, m.load_forces,
+                                       [c.setpoint for c in vsm], old_load_force, new_f, clamps)
+            for c, v in zip(load, out):
+                c.force_setpoint = v
         self.clamps = tuple(clamps)
         if clamps:
             self.clamp_cycles += 1

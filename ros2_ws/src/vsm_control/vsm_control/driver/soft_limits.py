@@ -11,9 +11,13 @@ Prediction (spring model at the measured pose x, thesis eq. 3.3, 3.4, 3.15-3.17)
       force interval [F_p,lo, F_p,hi] per leg, computed once;
   load unit holding the pose (hold / leg position): it reacts the VSM torque at static equilibrium,
       J†ᵀ F + J_luᵀ f_lu = 0 (thesis eq. 3.12), f_lu = -J_lu⁻ᵀ J†ᵀ F, again on top of the measurement;
-  load unit in force control (free ankle): a VSM step moves the pose by δx = K⁻¹ J†ᵀ diag(k_i) δq_a
-      (K = -d(J†ᵀF)/dx at fixed q_a, eq. 3.18 with the user sign; k_i = -dF_i/dq_f), checked near
-      the edge of the work range (POSE_CHECK_BAND);
+  load unit in force control (free ankle), every cycle: the equilibrium J†(x)ᵀ F(l(x) - q_a) + J_lu(x)ᵀ f_lu = 0
+      linearised at the measurement (free_ankle_gains): δx = K_f⁻¹ (J†ᵀ diag(k) δq_a + J_luᵀ δf_lu) and
+      δF = diag(k) (δq_a - J† δx), with K_f = K - Σ_j f_lu,j H_lu,j (K = -d(J†ᵀF)/dx at fixed q_a, eq.
+      3.18 with the user sign; k_i = -dF_i/dq_f; H_lu,j the Hessian of load leg j's length). A step of
+      one actuator moves the pose and with it every leg's force: all three, the pressures and the pose
+      are checked for every VSM step and every load-force step (the stepped leg also at the fixed
+      pose: before the ankle moves it takes the step alone);
   load unit in force control, a new load: the pose follows the equilibrium J†(x)ᵀ F(l(x) - q_a) = -J_lu(x)ᵀ f_lu
       (vsm_control.model.quasistatic.solve_forward), checked when the command arrives.
 Rule: a step is taken only if every quantity stays within its soft limit or does not grow (a step
@@ -37,7 +41,7 @@ from vsm_control.model import kinematics
 from vsm_control.model.kinematics import leg_geometry_scalar
 
 EPS_FORCE = 1e-6        # [N] an "increase" smaller than this is rounding, not motion toward a limit
-POSE_CHECK_BAND = 0.05  # [rad] free ankle: the pose prediction of VSM steps runs this close to the soft range
+EPS_POSE = 1e-9         # [rad] likewise for the pose
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,16 @@ def load_soft_limit_config(driver_config: str | Path | None = None) -> SoftLimit
         start_time=section_number(sec, "start_time", "soft_limits", nonneg=True),
         slow_fraction=_fraction(sec, "slow_fraction"),
         slow_velocity=section_number(sec, "slow_velocity", "soft_limits", positive=True))
+
+
+@dataclass(frozen=True)
+class FreeAnkleGains:
+    """Linear response of the free ankle (soft_limits.free_ankle_gains): rows pitch/roll or legs 1..3."""
+
+    dx_dq: np.ndarray               # (2, 3) [rad/m] pose per actuator position
+    df_dq: np.ndarray               # (3, 3) [N/m] VSM leg force per actuator position
+    dx_df: np.ndarray               # (2, 2) [rad/N] pose per load-unit leg force
+    df_df: np.ndarray               # (3, 2) [-] VSM leg force per load-unit leg force
 
 
 @dataclass
@@ -153,11 +167,91 @@ class SoftLimits:
 
     # ---- VSM targets -------------------------------------------------------------------------
     def pose_sensitivity(self, pose, q_a) -> np.ndarray:
-        """dx/dq_a (2,3) [rad/m] of the free ankle at `pose`, actuator positions q_a (module docstring)."""
+        """dx/dq_a (2,3) [rad/m] of the free ankle at `pose`, actuator positions q_a, no load (module docstring)."""
+        gains = self.free_ankle_gains(pose, q_a, (0.0, 0.0))
+        if gains is None:
+            raise np.linalg.LinAlgError("no stable free-ankle equilibrium to linearise")
+        return gains.dx_dq
+
+    def free_ankle_gains(self, pose, q_a, f_lu) -> FreeAnkleGains | None:
+        """The free ankle's linear response at `pose` [rad], actuator positions q_a [m], load-unit leg
+        forces f_lu [N] held constant (module docstring); None where the model has no stable
+        equilibrium to linearise (K_f not positive definite, a spring on its stop)."""
         from vsm_control.model.stiffness import stiffness_matrix
-        lengths, jac, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
-        k = np.array([-law.rate(length - float(q)) for law, length, q in zip(self.laws, lengths, q_a)])
-        return np.linalg.solve(stiffness_matrix(self.params, pose, q_a), np.array(jac, dtype=float).T * k)
+        b, g = float(pose[0]), float(pose[1])
+        lengths, jac, _ = leg_geometry_scalar(self.params, b, g, second_order=False)
+        _, jlu, hlu = leg_geometry_scalar(self.load_unit, b, g)
+        try:
+            k = np.array([-law.rate(length - float(q)) for law, length, q in zip(self.laws, lengths, q_a)])
+            kf = stiffness_matrix(self.params, pose, q_a)
+        except ValueError:
+            return None
+        (k11, k12), (_, k22) = kf.tolist()
+        for f, (hbb, hbg, hgg) in zip(f_lu, hlu):
+            k11, k12, k22 = k11 - float(f) * hbb, k12 - float(f) * hbg, k22 - float(f) * hgg
+        det = k11 * k22 - k12 * k12
+        if not (math.isfinite(det) and all(math.isfinite(v) for v in k)) or k11 <= 0.0 or det <= 0.0:
+            return None
+        kinv = np.array([[k22, -k12], [-k12, k11]]) / det
+        j = np.array(jac, dtype=float)                  # (3, 2): dl_i/dx
+        dx_dq = kinv @ (j.T * k)                        # (2, 3)
+        dx_df = kinv @ np.array(jlu, dtype=float).T     # (2, 2)
+        kj = k[:, None] * j
+        df_dq = np.diag(k) - kj @ dx_dq                 # (3, 3)
+        df_df = -kj @ dx_df                             # (3, 2)
+        return FreeAnkleGains(dx_dq, df_dq, dx_df, df_df)
+
+    def _excess_grows(self, forces_old, forces_new, x_old, x_new) -> Clamp | None:
+        """The first VSM force, pressure or pose quantity that is beyond its soft limit at the new
+        state and further than at the old one (a Clamp), else None."""
+        for i in range(3):
+            e_old, e_new = self.excess(i, float(forces_old[i])), self.excess(i, float(forces_new[i]))
+            for k, name in enumerate(("force", "pressure")):
+                if e_new[k] > 0.0 and e_new[k] > e_old[k] + EPS_FORCE:
+                    f = float(forces_new[i])
+                    value = abs(f) if name == "force" else self.pressure_at(i, f)
+                    return Clamp(f"vsm_leg_{i + 1}", name, value,
+                                 self.force_soft if name == "force" else self.pressure_soft)
+        for k, (e_o, e_n) in enumerate(zip(self.pose_excess(x_old), self.pose_excess(x_new))):
+            if e_n > 0.0 and e_n > e_o + EPS_POSE:
+                return Clamp("pose", ("pitch", "roll")[k], float(x_new[k]),
+                             self.pose_soft[k][1] if x_new[k] > 0 else self.pose_soft[k][0])
+        return None
+
+    def step_load_force(self, pose, measured_q, measured_f, measured_f_lu, q_setpoints, old, new,
+                        clamps: list) -> list[float]:
+        """Load-unit force setpoints (2,) [N] of this cycle (free ankle): each leg's step from `old`
+        to `new` only if the linearised equilibrium (module docstring) with the VSM at its setpoints
+        `q_setpoints` keeps every VSM force, pressure and the pose inside the soft limits or moves
+        them back. Without a stable equilibrium to linearise only steps that reduce |f_lu| are taken."""
+        out = [float(v) for v in old]
+        if all(float(a) == float(b) for a, b in zip(old, new)):
+            return out
+        gains = self.free_ankle_gains(pose, measured_q, measured_f_lu)
+        f_lu_meas = np.asarray(measured_f_lu, dtype=float)
+        if gains is not None:
+            base_f = np.asarray(measured_f, dtype=float) + gains.df_dq @ (np.asarray(q_setpoints) - measured_q)
+            base_x = np.asarray(pose, dtype=float) + gains.dx_dq @ (np.asarray(q_setpoints) - measured_q)
+        for j in range(2):
+            target = float(new[j])
+            if target == out[j]:
+                continue
+            if gains is None:
+                if abs(target) > abs(out[j]):
+                    clamps.append(Clamp("pose", "pitch", math.nan, math.nan))
+                    continue
+                out[j] = target
+                continue
+            trial = list(out)
+            trial[j] = target
+            d_old, d_new = np.array(out) - f_lu_meas, np.array(trial) - f_lu_meas
+            bad = self._excess_grows(base_f + gains.df_df @ d_old, base_f + gains.df_df @ d_new,
+                                     base_x + gains.dx_df @ d_old, base_x + gains.dx_df @ d_new)
+            if bad is not None:
+                clamps.append(bad)
+                continue
+            out[j] = target
+        return out
 
     def step_vsm(self, pose, measured_q, measured_f, measured_f_lu, old, new, load_holds_pose: bool,
                  clamps: list, slow_step: float = math.inf) -> list[float]:
@@ -178,23 +272,31 @@ class SoftLimits:
         reaction = None
         f_meas = [float(v) for v in measured_f]
         f_lu_meas = [float(v) for v in measured_f_lu]
-        sens = None
-        if not load_holds_pose and max(self.pose_excess(pose)) > -POSE_CHECK_BAND:
-            try:
-                sens = self.pose_sensitivity(pose, measured_q)
-            except (ValueError, np.linalg.LinAlgError):
-                sens = np.zeros((2, 3))
-            if not np.all(np.isfinite(sens)):
-                sens = None
-        q_meas = np.asarray(measured_q, dtype=float)
+        gains = None if load_holds_pose else self.free_ankle_gains(pose, measured_q, measured_f_lu)
+        if gains is not None:
+            # free-ankle state of `out` (linearised at the measurement), updated per accepted step
+            dfq, dxq = gains.df_dq.tolist(), gains.dx_dq.tolist()
+            dq0 = [o - float(qm) for o, qm in zip(out, measured_q)]
+            free_f = [f_meas[n] + sum(dfq[n][c] * dq0[c] for c in range(3)) for n in range(3)]
+            free_x = [float(pose[k]) + sum(dxq[k][c] * dq0[c] for c in range(3)) for k in range(2)]
+
+        def free_trial(i, d):
+            """(forces, pose) of the free ankle with leg i's setpoint moved by d [m] from `out`."""
+            return [free_f[n] + dfq[n][i] * d for n in range(3)], [free_x[k] + dxq[k][i] * d for k in range(2)]
+
         for i in range(3):
             if new[i] == out[i]:
                 continue
             target = float(new[i])
             f_new = force(i, target)
             if abs(target - out[i]) > slow_step:
-                # slow zone: a step raising |F_i| (or, held, a load-unit force) beyond slow_fraction
+                # slow zone: a step raising |F_i| (or, held, a load-unit force; free, any leg's force)
+                # beyond slow_fraction
                 raising = abs(f_new) > self.force_slow and abs(f_new) > abs(forces[i])
+                if not raising and gains is not None:
+                    f_n = free_trial(i, target - out[i])[0]
+                    raising = any(abs(b) > self.force_slow and abs(b) > abs(a) + EPS_FORCE
+                                  for a, b in zip(free_f, f_n))
                 if not raising and load_holds_pose:
                     if reaction is None:
                         reaction = self._reaction_rows(pose)
@@ -225,17 +327,11 @@ class SoftLimits:
                     if ex_new > 0.0 and ex_new > ex_old + EPS_FORCE:
                         refused = Clamp(f"load_leg_{j + 1}", "force", abs(lu_new), self.load_force_soft)
                         break
-            if refused is None and sens is not None:
-                trial_q = np.array(out)
-                trial_q[i] = target
-                x_old = np.asarray(pose, dtype=float) + sens @ (np.array(out) - q_meas)
-                x_new = np.asarray(pose, dtype=float) + sens @ (trial_q - q_meas)
-                for k, (e_o, e_n) in enumerate(zip(self.pose_excess(x_old), self.pose_excess(x_new))):
-                    if e_n > 0.0 and e_n > e_o + 1e-9:
-                        name = ("pitch", "roll")[k]
-                        refused = Clamp("pose", name, float(x_new[k]),
-                                        self.pose_soft[k][1] if x_new[k] > 0 else self.pose_soft[k][0])
-                        break
+            if refused is None and gains is not None:
+                f_n, x_n = free_trial(i, target - out[i])
+                refused = self._excess_grows(free_f, f_n, free_x, x_n)
+                if refused is None:
+                    free_f, free_x = f_n, x_n
             if refused is not None:
                 clamps.append(refused)
                 continue

@@ -98,9 +98,14 @@ def _reference(warm_start) -> tuple[float, tuple]:
 
 
 def _global_choice(minima) -> float:
-    """The global minimum's preload; on a tie (values within TIE_RTOL) the larger preload."""
-    best = min(v for _, v in minima)
-    return max(s for s, v in minima if v <= best + TIE_RTOL * max(abs(best), 1e-12))
+    """The global minimum's preload; on a tie (values within TIE_RTOL) the larger preload.
+    ArithmeticError when no minimum has a number for its value (the objective overflowed: NaN)."""
+    valued = [(s, v) for s, v in minima if not math.isnan(v)]
+    if not valued:
+        raise ArithmeticError("the preload search found no minimum with a finite objective (NaN: a "
+                              "stiffness target or load beyond what the model can evaluate)")
+    best = min(v for _, v in valued)
+    return max(s for s, v in valued if v <= best + TIE_RTOL * max(abs(best), 1e-12))
 
 
 def _kernel_and_min_norm(jac, f):
