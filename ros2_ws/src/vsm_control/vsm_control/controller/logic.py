@@ -40,6 +40,9 @@ STATUS_SOLVER_FAILED = 5
 STATUS_NO_RIG_STATE = 6
 STATUS_RIG_FAULT = 7
 
+#: what a solve raises on inputs the model cannot evaluate (a step holds the last command on them)
+SOLVE_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
 # StiffnessSetpoint.OBJECTIVE_* -> model objective names (0 = the configured default).
 OBJECTIVES = {1: "pitch_stiffness", 2: "roll_stiffness", 3: "weighted_fit", 4: "min_energy", 5: "min_force"}
 OBJECTIVE_CODES = {name: code for code, name in OBJECTIVES.items()}
@@ -272,7 +275,7 @@ class StiffnessController:
         t0 = time.perf_counter()
         try:
             solution = self.solve(solve_pose, load, sp, warm_start=self._reference())
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+        except SOLVE_ERRORS as err:
             # a ramp pose or load the accepted setpoint did not show (validate solves the final pose)
             return StepResult(self._command, STATUS_SOLVER_FAILED,
                               f"holding the last command: the inverse solve failed at pose "
@@ -287,7 +290,7 @@ class StiffnessController:
         pose = self._ramp_pose
         try:
             solution = self.branch.follow(solution, dt, lambda s: self.solve_preload(pose, load, s))
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+        except SOLVE_ERRORS as err:
             return StepResult(self._command, STATUS_SOLVER_FAILED,
                               f"holding the last command: preload branch step failed: {type(err).__name__}: {err}",
                               sp, None, np.array(load), solve_time, self.branch.state)

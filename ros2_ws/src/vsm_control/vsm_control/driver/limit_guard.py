@@ -143,9 +143,15 @@ class LimitGuard:
                     c.setpoint = o + max(-step, min(step, c.setpoint - o))
         m = measurement
         new = [c.setpoint for c in vsm]
-        if any(a != b for a, b in zip(new, old_vsm)):
+        vsm_moves = any(a != b for a, b in zip(new, old_vsm))
+        force_moves = bool(load) and load_mode == "force" and old_load_force is not None and \
+            any(c.force_setpoint != o for c, o in zip(load, old_load_force))
+        # free ankle: one linearisation of this measurement serves both checks
+        gains = soft.free_ankle_gains(m.pose, m.actuator_positions, m.load_forces) \
+            if load_mode == "force" and (vsm_moves or force_moves) else None
+        if vsm_moves:
             out = soft.step_vsm(m.pose, m.actuator_positions, m.leg_forces, m.load_forces, old_vsm, new,
-                                load_mode != "force", clamps, self.limits.soft.slow_velocity * dt)
+                                load_mode != "force", clamps, self.limits.soft.slow_velocity * dt, gains)
             for c, v in zip(vsm, out):
                 c.setpoint = v
         if load and load_mode == "position":
@@ -154,10 +160,10 @@ class LimitGuard:
                                           clamps)
             for c, v in zip(load, out):
                 c.setpoint = v
-        if load and load_mode == "force" and old_load_force is not None:
+        if force_moves:
             new_f = [c.force_setpoint for c in load]
             out = soft.step_load_force(m.pose, m.actuator_positions, m.leg_forces, m.load_forces,
-                                       [c.setpoint for c in vsm], old_load_force, new_f, clamps)
+                                       [c.setpoint for c in vsm], old_load_force, new_f, clamps, gains)
             for c, v in zip(load, out):
                 c.force_setpoint = v
         self.clamps = tuple(clamps)

@@ -201,17 +201,24 @@ class SoftLimits:
         df_df = -kj @ dx_df                             # (3, 2)
         return FreeAnkleGains(dx_dq, df_dq, dx_df, df_df)
 
+    def _leg_clamp(self, i: int, f_old: float, f_new: float) -> Clamp | None:
+        """VSM leg i's force or pressure beyond its soft limit at `f_new` [N] and further than at
+        `f_old` (a Clamp), else None."""
+        e_old, e_new = self.excess(i, f_old), self.excess(i, f_new)
+        for k, name in enumerate(("force", "pressure")):
+            if e_new[k] > 0.0 and e_new[k] > e_old[k] + EPS_FORCE:
+                value = abs(f_new) if name == "force" else self.pressure_at(i, f_new)
+                return Clamp(f"vsm_leg_{i + 1}", name, value,
+                             self.force_soft if name == "force" else self.pressure_soft)
+        return None
+
     def _excess_grows(self, forces_old, forces_new, x_old, x_new) -> Clamp | None:
         """The first VSM force, pressure or pose quantity that is beyond its soft limit at the new
         state and further than at the old one (a Clamp), else None."""
         for i in range(3):
-            e_old, e_new = self.excess(i, float(forces_old[i])), self.excess(i, float(forces_new[i]))
-            for k, name in enumerate(("force", "pressure")):
-                if e_new[k] > 0.0 and e_new[k] > e_old[k] + EPS_FORCE:
-                    f = float(forces_new[i])
-                    value = abs(f) if name == "force" else self.pressure_at(i, f)
-                    return Clamp(f"vsm_leg_{i + 1}", name, value,
-                                 self.force_soft if name == "force" else self.pressure_soft)
+            clamp = self._leg_clamp(i, float(forces_old[i]), float(forces_new[i]))
+            if clamp is not None:
+                return clamp
         for k, (e_o, e_n) in enumerate(zip(self.pose_excess(x_old), self.pose_excess(x_new))):
             if e_n > 0.0 and e_n > e_o + EPS_POSE:
                 return Clamp("pose", ("pitch", "roll")[k], float(x_new[k]),
@@ -219,15 +226,17 @@ class SoftLimits:
         return None
 
     def step_load_force(self, pose, measured_q, measured_f, measured_f_lu, q_setpoints, old, new,
-                        clamps: list) -> list[float]:
+                        clamps: list, gains: FreeAnkleGains | None = None) -> list[float]:
         """Load-unit force setpoints (2,) [N] of this cycle (free ankle): each leg's step from `old`
         to `new` only if the linearised equilibrium (module docstring) with the VSM at its setpoints
         `q_setpoints` keeps every VSM force, pressure and the pose inside the soft limits or moves
-        them back. Without a stable equilibrium to linearise only steps that reduce |f_lu| are taken."""
+        them back. Without a stable equilibrium to linearise only steps that reduce |f_lu| are taken.
+        `gains`: free_ankle_gains of this measurement if the caller has them (else computed)."""
         out = [float(v) for v in old]
         if all(float(a) == float(b) for a, b in zip(old, new)):
             return out
-        gains = self.free_ankle_gains(pose, measured_q, measured_f_lu)
+        if gains is None:
+            gains = self.free_ankle_gains(pose, measured_q, measured_f_lu)
         f_lu_meas = np.asarray(measured_f_lu, dtype=float)
         if gains is not None:
             base_f = np.asarray(measured_f, dtype=float) + gains.df_dq @ (np.asarray(q_setpoints) - measured_q)
@@ -254,11 +263,12 @@ class SoftLimits:
         return out
 
     def step_vsm(self, pose, measured_q, measured_f, measured_f_lu, old, new, load_holds_pose: bool,
-                 clamps: list, slow_step: float = math.inf) -> list[float]:
+                 clamps: list, slow_step: float = math.inf, gains: FreeAnkleGains | None = None) -> list[float]:
         """Setpoints (3,) [m] of this cycle: each leg's step from `old` to `new` is taken only if it
         does not take its predicted force or pressure, or (load unit holding the pose) a load-unit
-        leg force, beyond its soft limit further than `old` does (module docstring). Refused steps
-        keep `old` and append a Clamp."""
+        leg force, or (free ankle) any leg's force or pressure or the pose, beyond its soft limit
+        further than `old` does (module docstring). Refused steps keep `old` and append a Clamp.
+        `gains`: free_ankle_gains of this measurement if the caller has them (else computed)."""
         lengths, _, _ = leg_geometry_scalar(self.params, float(pose[0]), float(pose[1]), second_order=False)
         bias = [float(measured_f[i]) - self.model_force(i, lengths[i], float(measured_q[i])) for i in range(3)]
         if not all(math.isfinite(b) for b in bias):
@@ -272,7 +282,10 @@ class SoftLimits:
         reaction = None
         f_meas = [float(v) for v in measured_f]
         f_lu_meas = [float(v) for v in measured_f_lu]
-        gains = None if load_holds_pose else self.free_ankle_gains(pose, measured_q, measured_f_lu)
+        if load_holds_pose:
+            gains = None
+        elif gains is None:
+            gains = self.free_ankle_gains(pose, measured_q, measured_f_lu)
         if gains is not None:
             # free-ankle state of `out` (linearised at the measurement), updated per accepted step
             dfq, dxq = gains.df_dq.tolist(), gains.dx_dq.tolist()
@@ -308,14 +321,7 @@ class SoftLimits:
                 if raising:
                     target = out[i] + math.copysign(slow_step, target - out[i])
                     f_new = force(i, target)
-            e_old, e_new = self.excess(i, forces[i]), self.excess(i, f_new)
-            refused = None
-            for k, name in enumerate(("force", "pressure")):
-                if e_new[k] > 0.0 and e_new[k] > e_old[k] + EPS_FORCE:
-                    value = abs(f_new) if name == "force" else self.pressure_at(i, f_new)
-                    limit = self.force_soft if name == "force" else self.pressure_soft
-                    refused = Clamp(f"vsm_leg_{i + 1}", name, value, limit)
-                    break
+            refused = self._leg_clamp(i, forces[i], f_new)
             if refused is None and load_holds_pose:
                 if reaction is None:
                     reaction = self._reaction_rows(pose)

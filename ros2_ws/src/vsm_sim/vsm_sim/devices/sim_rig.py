@@ -66,6 +66,11 @@ MAX_RAMP_STEPS = 50     # interpolation steps of one model step at most (a longe
 MAX_QUEUE_LAG = 60.0   # [s] a larger SYNC age means the timestamp is not comparable (not a backlog)
 
 
+def _lerp(a: tuple, b: tuple, f: float) -> tuple:
+    """The targets a fraction f of the way from `a` to `b` (same length)."""
+    return tuple(x + (y - x) * f for x, y in zip(a, b))
+
+
 class SimRig:
     """Simulated drives and measuring module fed by a RigModel, answering on one python-can bus.
 
@@ -261,10 +266,11 @@ class SimRig:
             self._command_model(new)
             self.model.step(dt)
             return
+        mode, vsm_from, load_from = old
+        _, vsm_to, load_to = new
         for j in range(1, n + 1):
             f = j / n
-            self._command_model(tuple(tuple(a + (b - a) * f for a, b in zip(va, vb)) if isinstance(va, tuple)
-                                      else vb for va, vb in zip(old, new)))
+            self._command_model((mode, _lerp(vsm_from, vsm_to, f), _lerp(load_from, load_to, f)))
             self.model.step(dt / n)
 
     def _targets(self) -> tuple:
